@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.25)
+project(stereoretarget VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
+endif()
+
+option(SR_SANITIZE "Build with address + undefined behaviour sanitizers" OFF)
+option(SR_BUILD_TESTS "Build the GoogleTest suites" ON)
+option(SR_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
+
+# Deterministic floating point: no -ffast-math anywhere, no FMA contraction
+# (contraction would make results depend on the compiler's choices).
+add_compile_options(-Wall -Wextra -Werror -ffp-contract=off)
+if(SR_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+set(CMAKE_LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBAV REQUIRED IMPORTED_TARGET
+  libavformat libavcodec libavutil libswscale libswresample)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+# nlohmann/json (Debian nlohmann-json3-dev, header only): reads and writes the
+# truth, stats and warp-export JSON files; not used in the frame loop.
+find_package(nlohmann_json 3 REQUIRED)
+find_package(Threads REQUIRED)
+
+add_subdirectory(platform)
+add_subdirectory(io)
+add_subdirectory(solver)
+add_subdirectory(runtime)
+add_subdirectory(tools)
+if(SR_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

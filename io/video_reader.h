@@ -1,0 +1,61 @@
+#pragma once
+// Demux + decode with libav. Any input libav opens ("-" is standard input),
+// including still images through the image2 demuxer. Every decoded frame is
+// converted once to the internal 8-bit YUV 4:2:0, whatever its pixel format.
+//
+// Thread safety: one thread at a time. Ownership: the reader owns its libav
+// contexts; audio packets handed out by next_audio_packet() belong to the
+// caller's AVPacket.
+#include <memory>
+#include <string>
+
+#include "io/media_types.h"
+#include "runtime/image.h"
+#include "runtime/status.h"
+
+struct AVPacket;
+struct AVCodecParameters;
+
+namespace sr {
+
+class VideoReader {
+ public:
+  VideoReader();
+  ~VideoReader();
+  VideoReader(const VideoReader&) = delete;
+  VideoReader& operator=(const VideoReader&) = delete;
+
+  // Opens `path` and its best video stream; `decode_threads` >= 1.
+  // Errors: file missing or unreadable (kIoError), not a media file, no video
+  // stream, no decoder (kInvalidArgument / kUnsupported), each with a message
+  // that names the path.
+  Status open(const std::string& path, int decode_threads = 1);
+  const VideoStreamInfo& info() const;
+
+  // Decodes the next frame into `out`, which must be allocated at
+  // info().size; `pts` is in info().time_base (frames without a timestamp get
+  // one extrapolated from the frame rate). Returns kEof after the last frame,
+  // or an error (a truncated or corrupt stream that decodes nothing more).
+  // Audio packets met while demuxing are kept in a fixed ring (see below).
+  Status read_video(Image420& out, int64_t* pts);
+
+  // Audio stream copy: the codec parameters and time base of the first audio
+  // stream (nullptr if none), and its packets in demux order.
+  const AVCodecParameters* audio_parameters() const;
+  Rational audio_time_base() const;
+  // Moves the oldest queued audio packet into `dst`; kAgain when none is
+  // queued. The ring holds up to 512 packets; when it is full the oldest is
+  // dropped and counted in dropped_audio_packets().
+  Status next_audio_packet(AVPacket* dst);
+  // Reads and queues the remaining audio after the video has ended.
+  Status drain_audio();
+  int64_t dropped_audio_packets() const;
+
+  void close();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace sr

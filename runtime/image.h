@@ -1,0 +1,61 @@
+#pragma once
+// The internal picture: 8-bit planar YUV 4:2:0, limited range BT.601/709 as
+// decoded. Chroma planes are ceil(w/2) x ceil(h/2), so odd sizes are exact.
+// Storage is allocated once, by allocate(), at a stage's open(); the frame
+// loop only writes into it.
+#include <cstdint>
+#include <cstring>
+#include <vector>
+
+namespace sr {
+
+struct ImageRect {
+  int x = 0, y = 0, width = 0, height = 0;
+};
+
+class Image420 {
+ public:
+  static constexpr int kPlanes = 3;
+  // Rows start on 64-byte boundaries so vector kernels may load aligned.
+  static constexpr int kAlign = 64;
+
+  // Sizes the image; reallocates only when the size changes. Contents are
+  // zeroed luma / neutral chroma (black).
+  void allocate(int width, int height);
+  bool empty() const { return width_ == 0; }
+
+  int width() const { return width_; }
+  int height() const { return height_; }
+  static int plane_width(int width, int plane) { return plane == 0 ? width : (width + 1) / 2; }
+  static int plane_height(int height, int plane) { return plane == 0 ? height : (height + 1) / 2; }
+  int plane_width(int plane) const { return plane_width(width_, plane); }
+  int plane_height(int plane) const { return plane_height(height_, plane); }
+  int stride(int plane) const { return stride_[plane]; }
+  uint8_t* data(int plane) { return data_[plane]; }
+  const uint8_t* data(int plane) const { return data_[plane]; }
+  uint8_t* row(int plane, int y) { return data_[plane] + static_cast<std::ptrdiff_t>(y) * stride_[plane]; }
+  const uint8_t* row(int plane, int y) const {
+    return data_[plane] + static_cast<std::ptrdiff_t>(y) * stride_[plane];
+  }
+  // Fills with a YUV colour (default black, limited range).
+  void fill(uint8_t y = 16, uint8_t u = 128, uint8_t v = 128);
+  // True when both have the same size and the same visible pixels.
+  bool same_pixels(const Image420& other) const;
+  // Bytes held by the storage (for memory accounting at open).
+  std::size_t storage_bytes() const { return storage_.size(); }
+
+ private:
+  int width_ = 0, height_ = 0;
+  int stride_[kPlanes] = {0, 0, 0};
+  uint8_t* data_[kPlanes] = {nullptr, nullptr, nullptr};
+  std::vector<uint8_t> storage_;
+};
+
+// Copies a rectangle of `src` (luma coordinates; x, y, width and height even
+// unless they reach the image edge) to the top-left of `dst`, which must be at
+// least that size. Chroma follows at half resolution.
+void copy_rect(const Image420& src, const ImageRect& rect, Image420& dst);
+// Copies all of `src` into `dst` at luma position (x, y), both even.
+void paste(const Image420& src, Image420& dst, int x, int y);
+
+}  // namespace sr

@@ -1,0 +1,7 @@
+find_package(benchmark REQUIRED)
+file(GLOB SR_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(source ${SR_BENCH_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE sr_runtime sr_sample benchmark::benchmark benchmark::benchmark_main)
+endforeach()
