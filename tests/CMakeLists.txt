@@ -5,6 +5,7 @@ include(GoogleTest)
 # by ctest one by one. SR_BIN_DIR and SR_SOURCE_DIR let end-to-end tests run
 # the programs and find fixtures.
 file(GLOB SR_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+list(FILTER SR_TEST_SOURCES EXCLUDE REGEX ".*/test_support\\.cpp$")
 foreach(source ${SR_TEST_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source} test_support.cpp)
@@ -12,6 +13,7 @@ foreach(source ${SR_TEST_SOURCES})
   target_compile_definitions(${name} PRIVATE
     SR_BIN_DIR="${CMAKE_BINARY_DIR}/bin" SR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/stereo")
+  target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(${name} stereoretarget stereoretarget-sample)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 endforeach()

@@ -1,0 +1,94 @@
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "io/stereo_layout.h"
+
+namespace sr {
+namespace {
+
+void fill_random(Image420& image, std::mt19937& rng) {
+  for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int r = 0; r < image.plane_height(p); ++r)
+      for (int c = 0; c < image.plane_width(p); ++c) image.row(p, r)[c] = static_cast<uint8_t>(rng());
+}
+
+class LayoutRoundTrip : public ::testing::TestWithParam<StereoLayout> {};
+
+TEST_P(LayoutRoundTrip, PackThenUnpackIsBitExact) {
+  const StereoLayout layout = GetParam();
+  std::mt19937 rng(7);
+  for (Size display : {Size{640, 360}, Size{96, 68}, Size{1920, 1080}}) {
+    const Size stored = stored_eye_size(layout, display);
+    const Size packed_sz = packed_size(layout, display);
+    EyeGeometry geometry;
+    ASSERT_TRUE(eye_geometry(layout, packed_sz, &geometry).is_ok());
+    EXPECT_EQ(geometry.stored, stored);
+    EXPECT_EQ(geometry.display, display);
+    Image420 left, right, packed, left2, right2;
+    left.allocate(stored.width, stored.height);
+    right.allocate(stored.width, stored.height);
+    fill_random(left, rng);
+    fill_random(right, rng);
+    packed.allocate(packed_sz.width, packed_sz.height);
+    pack_eyes(left, right, layout, packed);
+    left2.allocate(stored.width, stored.height);
+    right2.allocate(stored.width, stored.height);
+    unpack_eyes(packed, layout, left2, right2);
+    EXPECT_TRUE(left.same_pixels(left2));
+    if (layout != StereoLayout::kMono) {
+      EXPECT_TRUE(right.same_pixels(right2));
+      EXPECT_FALSE(left2.same_pixels(right2));
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(AllLayouts, LayoutRoundTrip,
+                         ::testing::Values(StereoLayout::kMono, StereoLayout::kSbs, StereoLayout::kSbsHalf,
+                                           StereoLayout::kTab, StereoLayout::kTabHalf));
+
+TEST(StereoLayout, SideBySidePlacesLeftEyeOnTheLeft) {
+  Image420 left, right, packed;
+  left.allocate(64, 48);
+  right.allocate(64, 48);
+  left.fill(50, 60, 70);
+  right.fill(200, 210, 220);
+  packed.allocate(128, 48);
+  pack_eyes(left, right, StereoLayout::kSbs, packed);
+  EXPECT_EQ(packed.row(0, 10)[63], 50);
+  EXPECT_EQ(packed.row(0, 10)[64], 200);
+  EXPECT_EQ(packed.row(1, 5)[31], 60);
+  EXPECT_EQ(packed.row(2, 5)[32], 220);
+}
+
+TEST(StereoLayout, OddSizesThatDoNotSplitAreRejected) {
+  EyeGeometry g;
+  EXPECT_EQ(eye_geometry(StereoLayout::kSbs, Size{641, 360}, &g).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(eye_geometry(StereoLayout::kTab, Size{640, 361}, &g).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(eye_geometry(StereoLayout::kSbs, Size{62, 360}, &g).code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(eye_geometry(StereoLayout::kMono, Size{641, 361}, &g).is_ok());
+  EXPECT_EQ(g.display, (Size{641, 361}));
+  EXPECT_EQ(eye_geometry(StereoLayout::kMono, Size{31, 100}, &g).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(StereoLayout, HalfLayoutsDoubleTheDisplayAxis) {
+  EyeGeometry g;
+  ASSERT_TRUE(eye_geometry(StereoLayout::kSbsHalf, Size{1920, 1080}, &g).is_ok());
+  EXPECT_EQ(g.stored, (Size{960, 1080}));
+  EXPECT_EQ(g.display, (Size{1920, 1080}));
+  ASSERT_TRUE(eye_geometry(StereoLayout::kTabHalf, Size{1920, 1080}, &g).is_ok());
+  EXPECT_EQ(g.stored, (Size{1920, 540}));
+  EXPECT_EQ(g.display, (Size{1920, 1080}));
+}
+
+TEST(StereoLayout, NamesRoundTrip) {
+  for (const char* n : {"mono", "sbs", "sbs-half", "tab", "tab-half"}) {
+    auto l = parse_stereo_layout(n);
+    ASSERT_TRUE(l.has_value());
+    EXPECT_STREQ(stereo_layout_name(*l), n);
+  }
+  EXPECT_FALSE(parse_stereo_layout("sbs_half").has_value());
+}
+
+}  // namespace
+}  // namespace sr

@@ -1,0 +1,64 @@
+#include "tests/test_support.h"
+
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace sr::test {
+
+namespace fs = std::filesystem;
+
+std::string scratch_dir() {
+  const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
+  std::string name = info ? std::string(info->test_suite_name()) + "." + info->name() : "no-test";
+  for (char& ch : name)
+    if (ch == '/') ch = '_';
+  const fs::path dir = fs::path(SR_BIN_DIR).parent_path() / "test-scratch" / name;
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir.string();
+}
+
+CommandResult run(const std::string& command) {
+  static int counter = 0;
+  const fs::path base = fs::path(SR_BIN_DIR).parent_path() / "test-scratch" /
+                        ("cmd-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+  const std::string out = base.string() + ".out", err = base.string() + ".err";
+  fs::create_directories(base.parent_path());
+  const std::string full = "timeout -k 5 240 /bin/sh -c '" + [&] {
+    std::string escaped;
+    for (char ch : command) escaped += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+    return escaped;
+  }() + "' >" + out + " 2>" + err + " </dev/null";
+  const int status = std::system(full.c_str());
+  CommandResult result;
+  if (WIFEXITED(status)) result.exit_code = WEXITSTATUS(status);
+  else if (WIFSIGNALED(status)) result.exit_code = 128 + WTERMSIG(status);
+  result.stdout_text = read_file(out);
+  result.stderr_text = read_file(err);
+  fs::remove(out);
+  fs::remove(err);
+  return result;
+}
+
+std::string bin(const std::string& program) { return std::string(SR_BIN_DIR) + "/" + program; }
+
+std::string ffprobe_json(const std::string& path) {
+  const CommandResult r =
+      run("ffprobe -v error -show_streams -show_format -count_frames -of json '" + path + "'");
+  return r.exit_code == 0 ? r.stdout_text : std::string();
+}
+
+bool file_exists(const std::string& path) { return fs::exists(path); }
+
+std::string read_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace sr::test

@@ -1,0 +1,30 @@
+#pragma once
+// Shared helpers of the test programs: a scratch folder per test, running the
+// project's programs, and probing files with ffprobe.
+#include <string>
+
+namespace sr::test {
+
+// A fresh empty folder under the build tree for the calling test
+// (<build>/test-scratch/<suite>.<test>), removed and recreated on each call.
+std::string scratch_dir();
+
+struct CommandResult {
+  int exit_code = -1;      // exit status, or 128 + signal
+  std::string stdout_text;
+  std::string stderr_text;
+};
+// Runs `command` with /bin/sh -c, capturing both streams (through files, so
+// large outputs cannot deadlock). A 240 s timeout kills it (exit 124).
+CommandResult run(const std::string& command);
+
+// Path of a built program, e.g. bin("stereoretarget").
+std::string bin(const std::string& program);
+
+// ffprobe -v error ... -of json; returns the JSON text ("" on failure).
+std::string ffprobe_json(const std::string& path);
+
+bool file_exists(const std::string& path);
+std::string read_file(const std::string& path);
+
+}  // namespace sr::test
