@@ -12,6 +12,7 @@
 // Output pixels no triangle covers keep their value (the caller fills
 // black first) and are counted as uncovered.
 #include <cstdint>
+#include <vector>
 
 #include "runtime/image.h"
 #include "runtime/mesh.h"
@@ -28,5 +29,17 @@ struct RenderStats {
 // half layouts; the renderer scales between them.
 void render_mesh_reference(const Image420& source, Size source_display, const WarpMesh& mesh,
                            Image420& out, RenderStats* stats);
+
+}  // namespace sr
+
+namespace sr {
+
+// Test and debugging aid: how many triangles of `mesh` claim each sample of
+// plane `plane` (0 = luma, 1 = chroma) of an output of stored size
+// `out_stored`, computed by the very rasteriser render_mesh_reference uses.
+// Row-major, Image420::plane_width(out_stored.width, plane) samples a row.
+// A valid mesh gives 1 inside its warped area and 0 outside. Allocates; not
+// for the frame loop.
+std::vector<int> render_coverage_count(const WarpMesh& mesh, Size out_stored, int plane);
 
 }  // namespace sr

@@ -62,3 +62,10 @@ std::string read_file(const std::string& path) {
 }
 
 }  // namespace sr::test
+
+namespace sr::test {
+void write_text(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+}
+}  // namespace sr::test

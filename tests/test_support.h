@@ -28,3 +28,7 @@ bool file_exists(const std::string& path);
 std::string read_file(const std::string& path);
 
 }  // namespace sr::test
+
+namespace sr::test {
+void write_text(const std::string& path, const std::string& text);
+}  // namespace sr::test

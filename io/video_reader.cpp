@@ -1,0 +1,396 @@
+#include "io/video_reader.h"
+
+#include <array>
+#include <cmath>
+#include <cstring>
+#include <string_view>
+
+#include "io/av_util.h"
+
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
+#include <libavutil/imgutils.h>
+#include <libavutil/stereo3d.h>
+#include <libavutil/time.h>
+#include <libswscale/swscale.h>
+}
+
+namespace sr {
+
+namespace {
+
+constexpr int kAudioRing = 512;
+// Bounds on retries so that no loop can spin forever on a stubborn input.
+constexpr int kMaxAgainRetries = 1000;
+constexpr int kMaxFlushErrors = 64;
+
+bool is_image_demuxer(const char* name) {
+  const std::string_view n = name ? name : "";
+  return n.find("image2") != std::string_view::npos || n.find("_pipe") != std::string_view::npos;
+}
+
+std::optional<StereoLayout> layout_from_tag(const AVDictionary* dict) {
+  // av_dict_get is case-insensitive by default: Matroska stores tags upper case.
+  const AVDictionaryEntry* e = av_dict_get(dict, "stereo_layout", nullptr, 0);
+  if (!e || !e->value) return std::nullopt;
+  return parse_stereo_layout(e->value);
+}
+
+// libav's stereo3d (Matroska StereoMode, MP4 st3d) does not tell half from
+// full. Without our tag we guess as TVs do: a packed frame of 16:9 aspect is
+// half (two anamorphic eyes), anything else holds full eyes.
+std::optional<StereoLayout> layout_from_side_data(const AVStream* st, Size size) {
+  size_t sd_size = 0;
+  const uint8_t* sd = av_stream_get_side_data(st, AV_PKT_DATA_STEREO3D, &sd_size);
+  if (!sd || sd_size < sizeof(AVStereo3D)) return std::nullopt;
+  const auto* s3d = reinterpret_cast<const AVStereo3D*>(sd);
+  const double aspect = size.height > 0 ? static_cast<double>(size.width) / size.height : 0.0;
+  const bool half = aspect >= 1.70 && aspect <= 1.80;
+  switch (s3d->type) {
+    case AV_STEREO3D_2D: return StereoLayout::kMono;
+    case AV_STEREO3D_SIDEBYSIDE: return half ? StereoLayout::kSbsHalf : StereoLayout::kSbs;
+    case AV_STEREO3D_TOPBOTTOM: return half ? StereoLayout::kTabHalf : StereoLayout::kTab;
+    default: return std::nullopt;  // frame sequence, checkerboard, ...: not a layout we split
+  }
+}
+
+}  // namespace
+
+struct VideoReader::Impl {
+  std::string path;
+  AVFormatContext* fc = nullptr;
+  AVCodecContext* dec = nullptr;
+  AVPacket* pkt = nullptr;
+  AVFrame* frame = nullptr;
+  SwsContext* sws = nullptr;
+  int video_index = -1;
+  int audio_index = -1;
+  VideoStreamInfo info;
+
+  std::array<AVPacket*, kAudioRing> ring{};
+  int ring_head = 0, ring_count = 0;
+  int64_t dropped_audio = 0;
+
+  int64_t decode_errors = 0;
+  int64_t frames_decoded = 0;
+  std::string first_error;  // first demux/decode error, reported if nothing decoded
+  bool packet_pending = false;  // pkt holds a video packet the decoder refused (EAGAIN)
+  bool input_done = false;      // demuxer reached its end (or failed)
+  bool flushing = false;        // null packet sent to the decoder
+  bool video_done = false;      // decoder returned EOF
+  int64_t last_pts = AV_NOPTS_VALUE;
+  int64_t frame_duration = 1;   // one frame in time_base
+
+  ~Impl() { release(); }
+
+  void release() {
+    sws_freeContext(sws);
+    sws = nullptr;
+    av_frame_free(&frame);
+    av_packet_free(&pkt);
+    for (AVPacket*& p : ring) av_packet_free(&p);
+    ring_head = ring_count = 0;
+    avcodec_free_context(&dec);
+    avformat_close_input(&fc);
+  }
+
+  void note_error(const std::string& what) {
+    if (first_error.empty()) first_error = what;
+  }
+
+  void queue_audio(AVPacket* p) {
+    if (ring_count == kAudioRing) {
+      av_packet_unref(ring[ring_head]);
+      ring_head = (ring_head + 1) % kAudioRing;
+      --ring_count;
+      ++dropped_audio;
+    }
+    av_packet_move_ref(ring[(ring_head + ring_count) % kAudioRing], p);
+    ++ring_count;
+  }
+
+  // Reads one packet into pkt. Returns 0 with a packet, AVERROR_EOF at the end.
+  // Any read error other than EAGAIN ends the input, as ffmpeg does: a
+  // truncated or corrupt tail must not make us loop.
+  int demux() {
+    if (input_done) return AVERROR_EOF;
+    for (int tries = 0;; ++tries) {
+      const int ret = av_read_frame(fc, pkt);
+      if (ret >= 0) return 0;
+      if (ret == AVERROR(EAGAIN) && tries < kMaxAgainRetries) {
+        av_usleep(1000);
+        continue;
+      }
+      if (ret != AVERROR_EOF) note_error(av::error_string(ret));
+      input_done = true;
+      return AVERROR_EOF;
+    }
+  }
+
+  Status convert(Image420& out) {
+    const AVFrame* f = frame;
+    if (f->width != info.size.width || f->height != info.size.height)
+      return unsupported("frame size changed mid-stream from " + std::to_string(info.size.width) + "x" +
+                         std::to_string(info.size.height) + " to " + std::to_string(f->width) + "x" +
+                         std::to_string(f->height) + " in '" + path + "'");
+    const auto fmt = static_cast<AVPixelFormat>(f->format);
+    if (fmt == AV_PIX_FMT_YUV420P || fmt == AV_PIX_FMT_YUVJ420P) {
+      // Already our layout: copy, bit exact.
+      for (int p = 0; p < Image420::kPlanes; ++p) {
+        const int w = out.plane_width(p), h = out.plane_height(p);
+        for (int r = 0; r < h; ++r)
+          std::memcpy(out.row(p, r), f->data[p] + static_cast<std::ptrdiff_t>(r) * f->linesize[p], w);
+      }
+      return Status::ok();
+    }
+    const AVPixFmtDescriptor* desc = av_pix_fmt_desc_get(fmt);
+    int flags = SWS_BICUBIC | SWS_ACCURATE_RND;
+    // Chroma from full resolution RGB is more accurate than from pre-subsampled.
+    if (desc && (desc->flags & AV_PIX_FMT_FLAG_RGB)) flags |= SWS_FULL_CHR_H_INP;
+    sws = sws_getCachedContext(sws, f->width, f->height, fmt, out.width(), out.height(), AV_PIX_FMT_YUV420P,
+                               flags, nullptr, nullptr, nullptr);
+    if (!sws)
+      return unsupported("cannot convert pixel format " + std::string(desc ? desc->name : "?") + " of '" + path +
+                         "' to yuv420p");
+    uint8_t* dst[4] = {out.data(0), out.data(1), out.data(2), nullptr};
+    int dst_stride[4] = {out.stride(0), out.stride(1), out.stride(2), 0};
+    const int rows = sws_scale(sws, f->data, f->linesize, 0, f->height, dst, dst_stride);
+    if (rows <= 0) return internal_error("swscale failed on a frame of '" + path + "'");
+    return Status::ok();
+  }
+
+  void stamp(int64_t* pts) {
+    int64_t t = frame->best_effort_timestamp;
+    if (t == AV_NOPTS_VALUE) t = last_pts == AV_NOPTS_VALUE ? 0 : last_pts + frame_duration;
+    last_pts = t;
+    if (pts) *pts = t;
+  }
+};
+
+VideoReader::VideoReader() : impl_(std::make_unique<Impl>()) {}
+VideoReader::~VideoReader() = default;
+
+const VideoStreamInfo& VideoReader::info() const { return impl_->info; }
+
+Status VideoReader::open(const std::string& path, int decode_threads) {
+  close();
+  Impl& m = *impl_;
+  m.path = path;
+  const std::string url = path == "-" ? "pipe:0" : path;
+
+  int ret = avformat_open_input(&m.fc, url.c_str(), nullptr, nullptr);
+  if (ret < 0) {
+    m.fc = nullptr;
+    if (ret == AVERROR_INVALIDDATA)
+      return invalid_argument("'" + path + "' is not a media file (" + av::error_string(ret) + ")");
+    return io_error("cannot open '" + path + "': " + av::error_string(ret));
+  }
+  ret = avformat_find_stream_info(m.fc, nullptr);
+  if (ret < 0) {
+    const Status s = invalid_argument("cannot read '" + path + "': " + av::error_string(ret));
+    close();
+    return s;
+  }
+  const AVCodec* codec = nullptr;
+  ret = av_find_best_stream(m.fc, AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
+  if (ret < 0) {
+    Status s = ret == AVERROR_DECODER_NOT_FOUND
+                   ? unsupported("'" + path + "': no decoder for its video codec")
+                   : invalid_argument("'" + path + "' is not a video file (no video stream)");
+    if (ret == AVERROR_DECODER_NOT_FOUND) {
+      // Name the codec: find the stream av_find_best_stream rejected.
+      for (unsigned i = 0; i < m.fc->nb_streams; ++i)
+        if (m.fc->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_VIDEO) {
+          s = unsupported("'" + path + "': no decoder for video codec " +
+                          avcodec_get_name(m.fc->streams[i]->codecpar->codec_id));
+          break;
+        }
+    }
+    close();
+    return s;
+  }
+  m.video_index = ret;
+  AVStream* st = m.fc->streams[m.video_index];
+
+  for (unsigned i = 0; i < m.fc->nb_streams; ++i) {
+    AVStream* s = m.fc->streams[i];
+    if (s->codecpar->codec_type == AVMEDIA_TYPE_AUDIO && m.audio_index < 0) m.audio_index = static_cast<int>(i);
+    m.info.has_audio |= s->codecpar->codec_type == AVMEDIA_TYPE_AUDIO;
+  }
+  for (unsigned i = 0; i < m.fc->nb_streams; ++i)
+    if (static_cast<int>(i) != m.video_index && static_cast<int>(i) != m.audio_index)
+      m.fc->streams[i]->discard = AVDISCARD_ALL;
+
+  auto fail = [&](Status s) {
+    close();
+    return s;
+  };
+  m.dec = avcodec_alloc_context3(codec);
+  if (!m.dec) return fail({StatusCode::kNoMemory, "out of memory opening '" + path + "'"});
+  ret = avcodec_parameters_to_context(m.dec, st->codecpar);
+  if (ret < 0) return fail(internal_error("cannot set up the decoder of '" + path + "': " + av::error_string(ret)));
+  m.dec->thread_count = decode_threads < 1 ? 1 : decode_threads;
+  m.dec->pkt_timebase = st->time_base;
+  ret = avcodec_open2(m.dec, codec, nullptr);
+  if (ret < 0)
+    return fail(unsupported("cannot open the " + std::string(codec->name) + " decoder for '" + path +
+                            "': " + av::error_string(ret)));
+
+  m.pkt = av_packet_alloc();
+  m.frame = av_frame_alloc();
+  bool alloc_ok = m.pkt && m.frame;
+  for (AVPacket*& p : m.ring) alloc_ok = alloc_ok && (p = av_packet_alloc()) != nullptr;
+  if (!alloc_ok) return fail({StatusCode::kNoMemory, "out of memory opening '" + path + "'"});
+
+  VideoStreamInfo& info = m.info;
+  info.size = {st->codecpar->width, st->codecpar->height};
+  if (info.size.width <= 0 || info.size.height <= 0)
+    return fail(unsupported("'" + path + "': the video size is unknown"));
+  const AVRational fr = av_guess_frame_rate(m.fc, st, nullptr);
+  info.frame_rate = fr.num > 0 && fr.den > 0 ? Rational{fr.num, fr.den} : Rational{25, 1};
+  info.time_base = {st->time_base.num, st->time_base.den};
+  const AVRational fps{info.frame_rate.num, info.frame_rate.den};
+  m.frame_duration = std::max<int64_t>(1, av_rescale_q(1, av_inv_q(fps), st->time_base));
+
+  if (st->nb_frames > 0) {
+    info.frame_count = st->nb_frames;
+  } else if (st->duration != AV_NOPTS_VALUE && st->duration > 0) {
+    info.frame_count = std::llround(static_cast<double>(st->duration) * av_q2d(st->time_base) * av_q2d(fps));
+  } else if (m.fc->duration != AV_NOPTS_VALUE && m.fc->duration > 0) {
+    info.frame_count = std::llround(static_cast<double>(m.fc->duration) / AV_TIME_BASE * av_q2d(fps));
+  } else {
+    info.frame_count = -1;
+  }
+
+  const AVCodecID cid = st->codecpar->codec_id;
+  const bool image_codec = cid == AV_CODEC_ID_PNG || cid == AV_CODEC_ID_MJPEG;
+  info.is_image = is_image_demuxer(m.fc->iformat->name) || (image_codec && info.frame_count == 1);
+  if (info.is_image && info.frame_count <= 0) info.frame_count = 1;
+
+  // Our own tag wins: it tells half from full, which stereo3d cannot.
+  info.signalled_layout = layout_from_tag(st->metadata);
+  if (!info.signalled_layout) info.signalled_layout = layout_from_tag(m.fc->metadata);
+  if (!info.signalled_layout) info.signalled_layout = layout_from_side_data(st, info.size);
+  return Status::ok();
+}
+
+Status VideoReader::read_video(Image420& out, int64_t* pts) {
+  Impl& m = *impl_;
+  if (!m.fc) return invalid_argument("read_video: the reader is not open");
+  if (out.width() != m.info.size.width || out.height() != m.info.size.height)
+    return invalid_argument("read_video: the image is " + std::to_string(out.width()) + "x" +
+                            std::to_string(out.height()) + ", the stream " + std::to_string(m.info.size.width) +
+                            "x" + std::to_string(m.info.size.height));
+  int flush_errors = 0;
+  for (;;) {
+    if (m.video_done) {
+      if (m.frames_decoded == 0)
+        return invalid_argument("cannot decode '" + m.path + "': " +
+                                (m.first_error.empty() ? std::string("no frame in the video stream") : m.first_error));
+      return Status::eof();
+    }
+    int ret = avcodec_receive_frame(m.dec, m.frame);
+    if (ret >= 0) {
+      ++m.frames_decoded;
+      Status s = m.convert(out);
+      if (s.is_ok()) m.stamp(pts);
+      av_frame_unref(m.frame);
+      return s;
+    }
+    if (ret == AVERROR_EOF) {
+      m.video_done = true;
+      continue;
+    }
+    if (ret != AVERROR(EAGAIN)) {
+      // A frame that failed to decode: skip it.
+      ++m.decode_errors;
+      m.note_error(av::error_string(ret));
+      if (m.flushing && ++flush_errors > kMaxFlushErrors) m.video_done = true;
+      continue;
+    }
+    if (m.flushing) {  // EAGAIN after a flush should not happen; do not wait for it
+      m.video_done = true;
+      continue;
+    }
+    // The decoder wants input.
+    if (!m.packet_pending) {
+      if (m.demux() == AVERROR_EOF) {
+        avcodec_send_packet(m.dec, nullptr);
+        m.flushing = true;
+        continue;
+      }
+      if (m.pkt->stream_index == m.audio_index) {
+        m.queue_audio(m.pkt);
+        continue;
+      }
+      if (m.pkt->stream_index != m.video_index || m.pkt->size == 0) {  // empty = flush to libav
+        av_packet_unref(m.pkt);
+        continue;
+      }
+    }
+    ret = avcodec_send_packet(m.dec, m.pkt);
+    if (ret == AVERROR(EAGAIN)) {
+      m.packet_pending = true;  // retry after the decoder hands out a frame
+      continue;
+    }
+    m.packet_pending = false;
+    if (ret < 0) {
+      ++m.decode_errors;
+      m.note_error(av::error_string(ret));
+    }
+    av_packet_unref(m.pkt);
+  }
+}
+
+const AVCodecParameters* VideoReader::audio_parameters() const {
+  const Impl& m = *impl_;
+  return m.fc && m.audio_index >= 0 ? m.fc->streams[m.audio_index]->codecpar : nullptr;
+}
+
+Rational VideoReader::audio_time_base() const {
+  const Impl& m = *impl_;
+  if (!m.fc || m.audio_index < 0) return {1, 48000};
+  const AVRational tb = m.fc->streams[m.audio_index]->time_base;
+  return {tb.num, tb.den};
+}
+
+Status VideoReader::next_audio_packet(AVPacket* dst) {
+  Impl& m = *impl_;
+  if (m.ring_count == 0) return Status::again();
+  av_packet_unref(dst);
+  av_packet_move_ref(dst, m.ring[m.ring_head]);
+  m.ring_head = (m.ring_head + 1) % kAudioRing;
+  --m.ring_count;
+  return Status::ok();
+}
+
+Status VideoReader::drain_audio() {
+  Impl& m = *impl_;
+  if (!m.fc) return invalid_argument("drain_audio: the reader is not open");
+  if (m.audio_index < 0) return Status::ok();
+  if (m.packet_pending) {  // a video packet nobody will decode now
+    av_packet_unref(m.pkt);
+    m.packet_pending = false;
+  }
+  for (;;) {
+    if (m.ring_count == kAudioRing) return Status::again();
+    if (m.demux() == AVERROR_EOF) return Status::ok();
+    if (m.pkt->stream_index == m.audio_index)
+      m.queue_audio(m.pkt);
+    else
+      av_packet_unref(m.pkt);
+  }
+}
+
+int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio; }
+
+int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
+
+void VideoReader::close() {
+  Impl& m = *impl_;
+  m.release();
+  m = Impl{};
+}
+
+}  // namespace sr

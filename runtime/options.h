@@ -1,0 +1,43 @@
+#pragma once
+// The command line of `stereoretarget`, parsed into settings. Parsing is a
+// pure function so it is unit tested and fuzzed without running anything.
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "io/stereo_layout.h"
+#include "runtime/status.h"
+
+namespace sr {
+
+enum class OutLayout { kSame, kSbs, kSbsHalf, kTab, kTabHalf, kLeft, kRight };
+std::optional<OutLayout> parse_out_layout(const std::string& name);
+const char* out_layout_name(OutLayout layout);
+
+struct CommandLine {
+  std::vector<std::string> inputs;           // one (packed or mono) or two (left, right)
+  std::optional<StereoLayout> in_layout;     // empty = auto
+  // Exactly one of aspect / size is set.
+  int aspect_w = 0, aspect_h = 0;
+  Size size;                                 // per-eye display size
+  std::string method = "linear";
+  OutLayout out_layout = OutLayout::kSame;
+  std::string output;
+  int threads = 1;
+  int crf = 18;
+  std::string stats_json;
+  std::string export_warp;
+  bool quiet = false;
+  bool help = false;
+};
+
+// Parses argv[1..argc). On error the Status message is the text that
+// follows "stereoretarget: error: ".
+Status parse_command_line(int argc, const char* const* argv, CommandLine* out);
+// "W:H" (positive integers, or decimals like 2.39:1) and "WxH".
+bool parse_aspect(const std::string& text, int* w, int* h);
+bool parse_size(const std::string& text, Size* size);
+
+const char* usage_text();
+
+}  // namespace sr

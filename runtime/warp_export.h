@@ -1,0 +1,39 @@
+#pragma once
+// --export-warp: for every output frame and eye, the mesh that maps output to
+// source. JSON Lines, written as the frames go (no document held in memory):
+//   line 1, the header:
+//     {"format":"stereoretarget-warp","version":1,"method":"linear",
+//      "coordinates":"display pixels; pixel i spans [i,i+1)",
+//      "source_eye":[W,H],"output_eye":[W',H'],"grid":[cols,rows],"eyes":2,
+//      "vertex_order":"row-major, (cols+1)*(rows+1) vertices"}
+//   then one line per output frame:
+//     {"frame":n,"pts":p,"eyes":[{"eye":"left","source_eye":0,
+//       "crop":[x,y,w,h],"source":[x0,y0,x1,y1,...],"output":[x0,y0,...]}, ...]}
+// "source" holds each vertex on the source eye, "output" the same vertex in
+// the warped frame; output pixel (u,v) shows warped point (crop x + u + 0.5,
+// crop y + v + 0.5). See docs/WARP_FORMAT.md.
+#include <cstdio>
+#include <string>
+
+#include "runtime/mesh.h"
+#include "runtime/status.h"
+
+namespace sr {
+
+class WarpExporter {
+ public:
+  ~WarpExporter();
+  // Writes to "<path>.partial"; close() renames it into place.
+  Status open(const std::string& path, const std::string& method, Size source_eye, Size output_eye,
+              int cols, int rows, int eyes);
+  // `source_eye[i]` is the source eye (0 left, 1 right) of output eye i.
+  Status write_frame(int64_t frame, int64_t pts, const WarpMesh* const* meshes, const int* source_eye, int eyes);
+  Status close();
+  bool is_open() const { return file_ != nullptr; }
+
+ private:
+  std::FILE* file_ = nullptr;
+  std::string path_, partial_;
+};
+
+}  // namespace sr
