@@ -374,6 +374,7 @@ Status VideoReader::drain_audio() {
     m.packet_pending = false;
   }
   for (;;) {
+    if (m.input_done) return Status::ok();
     if (m.ring_count == kAudioRing) return Status::again();
     if (m.demux() == AVERROR_EOF) return Status::ok();
     if (m.pkt->stream_index == m.audio_index)
@@ -387,10 +388,6 @@ int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 
-void VideoReader::close() {
-  Impl& m = *impl_;
-  m.release();
-  m = Impl{};
-}
+void VideoReader::close() { impl_ = std::make_unique<Impl>(); }
 
 }  // namespace sr

@@ -48,8 +48,13 @@ class VideoReader {
   // dropped and counted in dropped_audio_packets().
   Status next_audio_packet(AVPacket* dst);
   // Reads and queues the remaining audio after the video has ended.
+  // Returns ok when all of it is queued (the input is at its end), kAgain
+  // when the ring filled first: move the packets out and call it again.
+  // It never drops a packet.
   Status drain_audio();
   int64_t dropped_audio_packets() const;
+  // Packets or frames the decoder rejected and read_video() skipped.
+  int64_t decode_errors() const;
 
   void close();
 
