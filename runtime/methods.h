@@ -1,0 +1,46 @@
+#pragma once
+// The retargeting methods and the baseline ones that need no analysis. A
+// method only produces meshes (mesh.h); the renderer (render.h) draws them.
+// All geometry here is per eye, in display pixels (ALGORITHM.md,
+// clarification 9).
+#include <optional>
+#include <string_view>
+
+#include "io/stereo_layout.h"
+#include "runtime/mesh.h"
+#include "runtime/status.h"
+
+namespace sr {
+
+enum class Method {
+  kLinear,     // non-uniform rescale of the whole eye to the target size
+  kCrop,       // uniform scale to fill the target, centred, the rest cut off
+  kLetterbox,  // uniform scale to fit inside the target, black bars
+  // Open for the warping methods still to come: kFloating (the paper's
+  // floating boundaries), kFixed, kNonlinear, kWidezoom.
+};
+
+// "linear", "crop", "letterbox".
+std::optional<Method> parse_method(std::string_view name);
+const char* method_name(Method method);
+
+// Output eye display size for a target aspect aw:ah (ALGORITHM.md,
+// clarification 8: one axis shrinks). A target narrower than the source keeps
+// the height and shrinks the width, W' = round_to_even(H * aw / ah); a wider
+// one keeps the width, H' = round_to_even(W * ah / aw); an equal aspect keeps
+// the size. round_to_even(x) = 2 * lround(x / 2), the nearest even integer;
+// the kept axis goes through it too (a no-op for the usual even sizes), so
+// every output size is even, as 4:2:0 encoders require. Examples: 640x360 to
+// 4:3 is 480x360, to 21:9 is 640x274; 1920x1080 to 4:3 is 1440x1080.
+// kInvalidArgument for a non-positive aspect, or a source or result smaller
+// than 32 px on either axis.
+Status target_size_from_aspect(Size source_display, int aspect_w, int aspect_h, Size* out);
+
+// Fills the allocated `mesh` (cols, rows and the vertex arrays set; every
+// method uses the same grid) with the baseline warp `method` from an eye of
+// `source_display` to one of `target_display`: mesh.source is the regular
+// grid over the source, mesh.output and mesh.crop as described per method in
+// methods.cpp. `method` must be kLinear, kCrop or kLetterbox.
+void make_baseline_mesh(Method method, Size source_display, Size target_display, WarpMesh* mesh);
+
+}  // namespace sr
