@@ -202,8 +202,14 @@ Status run_file_pipeline(const CommandLine& cl) {
   retargeter.flush();
   SR_RETURN_IF_ERROR(drain_output());
   if (frames_out == 0) return invalid_argument("'" + cl.inputs[0] + "' holds no video frame that decodes");
-  SR_RETURN_IF_ERROR(readers[0].drain_audio());
-  SR_RETURN_IF_ERROR(copy_audio());
+  // The audio after the last video frame; drain_audio() says kAgain each
+  // time its ring fills, so empty the ring and ask again.
+  for (;;) {
+    const Status s = readers[0].drain_audio();
+    SR_RETURN_IF_ERROR(copy_audio());
+    if (s.is_ok()) break;
+    if (!s.is_again()) return s;
+  }
   {
     const double t0 = platform::monotonic_seconds();
     SR_RETURN_IF_ERROR(writer.close());

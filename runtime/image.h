@@ -15,6 +15,14 @@ struct ImageRect {
 
 class Image420 {
  public:
+  Image420() = default;
+  // Not copyable: the plane pointers point into this object's storage, and a
+  // copy in the frame loop would be an allocation. Moves keep the buffer.
+  Image420(const Image420&) = delete;
+  Image420& operator=(const Image420&) = delete;
+  Image420(Image420&&) noexcept = default;
+  Image420& operator=(Image420&&) noexcept = default;
+
   static constexpr int kPlanes = 3;
   // Rows start on 64-byte boundaries so vector kernels may load aligned.
   static constexpr int kAlign = 64;

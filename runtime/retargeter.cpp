@@ -51,7 +51,8 @@ Status Retargeter::open(const RetargetSettings& settings) {
   int cols = settings.grid_cols, rows = settings.grid_rows;
   if (cols <= 0 || rows <= 0) default_grid(settings.source_eye.display, &cols, &rows);
   // The baselines need no lookahead: one slot in use and one being filled.
-  ring_.assign(2, Slot{});
+  ring_.clear();
+  ring_.resize(2);
   for (Slot& slot : ring_)
     for (int e = 0; e < settings.eyes; ++e)
       slot.eye[e].allocate(settings.source_eye.stored.width, settings.source_eye.stored.height);

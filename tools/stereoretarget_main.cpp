@@ -2,12 +2,14 @@
 #include <csignal>
 #include <cstdio>
 
+#include "io/libav_log.h"
 #include "runtime/file_pipeline.h"
 #include "runtime/options.h"
 
 int main(int argc, char** argv) {
   // A closed pipe must be an error value (EPIPE), not a silent death.
   std::signal(SIGPIPE, SIG_IGN);
+  sr::configure_libav_logging();
   sr::CommandLine command_line;
   const sr::Status parsed = sr::parse_command_line(argc, argv, &command_line);
   if (!parsed.is_ok()) {
