@@ -1,0 +1,6 @@
+# The significance stage: saliency, volumetric segmentation, object
+# significance (Eq. 1), significant content (Eq. 7) and boundary weights (Eq. 8).
+file(GLOB SR_ANALYSIS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_library(sr_analysis STATIC ${SR_ANALYSIS_SOURCES})
+target_include_directories(sr_analysis PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(sr_analysis PUBLIC sr_runtime_core sr_solver sr_io)

@@ -1,0 +1,2 @@
+// Replaced by the significance stage.
+namespace sr::analysis { int placeholder() { return 0; } }
