@@ -1,2 +1,8 @@
-add_library(sr_platform STATIC process_stats.cpp)
+add_library(sr_platform STATIC process_stats.cpp alloc_counter_scope.cpp)
 target_include_directories(sr_platform PUBLIC ${PROJECT_SOURCE_DIR})
+
+# The allocation-counting replacements of operator new and malloc: an object
+# library, linked on purpose into the programs and tests that report
+# steady_state_allocations.
+add_library(sr_alloc_hooks OBJECT alloc_counter_hooks.cpp)
+target_include_directories(sr_alloc_hooks PUBLIC ${PROJECT_SOURCE_DIR})

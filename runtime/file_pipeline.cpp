@@ -11,7 +11,9 @@ extern "C" {
 
 #include "io/video_reader.h"
 #include "io/video_writer.h"
+#include "platform/alloc_counter.h"
 #include "platform/process_stats.h"
+#include "runtime/frame_hash.h"
 #include "runtime/retargeter.h"
 #include "runtime/warp_export.h"
 
@@ -22,6 +24,10 @@ namespace {
 void warn(const std::string& message) { std::fprintf(stderr, "stereoretarget: warning: %s\n", message.c_str()); }
 
 std::string size_text(Size s) { return std::to_string(s.width) + "x" + std::to_string(s.height); }
+
+// Frames after which the pipeline is in its steady state: every pool has
+// been touched and the encoder has seen its first frames.
+constexpr int64_t kWarmupFrames = 2;
 
 struct StageClock {
   double decode = 0, output = 0;
@@ -126,6 +132,12 @@ Status run_file_pipeline(const CommandLine& cl) {
   if (!cl.export_warp.empty())
     SR_RETURN_IF_ERROR(exporter.open(cl.export_warp, cl.method, source_eye.display, geometry.eye.display,
                                      retargeter.mesh(0).cols, retargeter.mesh(0).rows, geometry.eyes));
+  FrameRecorder recorder;
+  FrameVerifier verifier;
+  const std::string hash_header = "output " + size_text(geometry.packed) + " " + stereo_layout_name(geometry.packing) +
+                                  " eye " + size_text(geometry.eye.stored) + " method " + cl.method;
+  if (!cl.record.empty()) SR_RETURN_IF_ERROR(recorder.open(cl.record, hash_header));
+  if (!cl.verify.empty()) SR_RETURN_IF_ERROR(verifier.open(cl.verify));
   AVPacket* audio_packet = av_packet_alloc();
   if (!audio_packet) return Status(StatusCode::kNoMemory, "out of memory");
   struct PacketFree {
@@ -152,12 +164,29 @@ Status run_file_pipeline(const CommandLine& cl) {
     for (;;) {
       const Image420* frame = nullptr;
       int64_t pts = 0;
-      const Status s = retargeter.pull(&frame, &pts);
+      Status s;
+      {
+        platform::ProjectScope scope;
+        s = retargeter.pull(&frame, &pts);
+      }
       if (s.is_again() || s.is_eof()) return Status::ok();
       SR_RETURN_IF_ERROR(s);
       const double t0 = platform::monotonic_seconds();
+      if (frames_out == kWarmupFrames) platform::alloc_counter_arm();
+      if (recorder.is_open() || verifier.is_open()) {
+        platform::ProjectScope scope;
+        for (int e = 0; e < geometry.eyes; ++e) {
+          EyeHash h = hash_eye(*frame, eye_rect(geometry.packing, geometry.packed, e));
+          h.frame = frames_out;
+          h.eye = geometry.eye_source[e];
+          h.pts = pts;
+          if (recorder.is_open()) SR_RETURN_IF_ERROR(recorder.add(h));
+          if (verifier.is_open()) SR_RETURN_IF_ERROR(verifier.check(h));
+        }
+      }
       SR_RETURN_IF_ERROR(writer.write_video(*frame, pts));
       if (exporter.is_open()) {
+        platform::ProjectScope scope;
         const WarpMesh* meshes[2] = {&retargeter.mesh(0), &retargeter.mesh(geometry.eyes - 1)};
         SR_RETURN_IF_ERROR(exporter.write_frame(frames_out, pts, meshes, geometry.eye_source.data(), geometry.eyes));
       }
@@ -188,7 +217,10 @@ Status run_file_pipeline(const CommandLine& cl) {
       s = readers[0].read_video(*left, &pts);
     } else {
       s = readers[0].read_video(packed_input, &pts);
-      if (s.is_ok()) unpack_eyes(packed_input, layout, *left, *right);
+      if (s.is_ok()) {
+        platform::ProjectScope scope;
+        unpack_eyes(packed_input, layout, *left, *right);
+      }
     }
     clock.decode += platform::monotonic_seconds() - t0;
     if (s.is_eof()) {
@@ -201,6 +233,11 @@ Status run_file_pipeline(const CommandLine& cl) {
   }
   retargeter.flush();
   SR_RETURN_IF_ERROR(drain_output());
+  // Steady state ends with the input; flushing the encoders may allocate.
+  const int64_t steady_state_allocations = platform::alloc_counter_count();
+  platform::alloc_counter_disarm();
+  if (verifier.is_open()) SR_RETURN_IF_ERROR(verifier.finish());
+  SR_RETURN_IF_ERROR(recorder.close());
   if (frames_out == 0) return invalid_argument("'" + cl.inputs[0] + "' holds no video frame that decodes");
   // The audio after the last video frame; drain_audio() says kAgain each
   // time its ring fills, so empty the ring and ask again.
@@ -246,6 +283,10 @@ Status run_file_pipeline(const CommandLine& cl) {
                                       ? out_layout_name(cl.out_layout)
                                       : stereo_layout_name(geometry.packing)}};
     stats["render"] = {{"uncovered_pixels", rs.uncovered_pixels}};
+    // Counted from frame kWarmupFrames to the end of the input (platform/alloc_counter.h).
+    stats["steady_state_allocations"] = steady_state_allocations;
+    stats["allocation_counting"] = platform::alloc_counter_counts_malloc() ? "operator new and malloc"
+                                                                            : "operator new";
     SR_RETURN_IF_ERROR(write_stats_json(cl.stats_json, stats));
   }
   return Status::ok();

@@ -95,7 +95,8 @@ const char* usage_text() {
   return "usage: stereoretarget -i IN [-i IN_RIGHT] [--in-layout auto|sbs|sbs-half|tab|tab-half|mono]\n"
          "                      (--aspect W:H | --size WxH) [--method linear|crop|letterbox]\n"
          "                      [--out-layout same|sbs|sbs-half|tab|tab-half|left|right]\n"
-         "                      -o OUT [--threads N] [--crf N] [--stats-json FILE] [--export-warp FILE] [--quiet]\n"
+         "                      -o OUT [--threads N] [--crf N] [--stats-json FILE] [--export-warp FILE]\n"
+         "                      [--record FILE] [--verify FILE] [--quiet]\n"
          "  IN, OUT: a file, or - for standard input / yuv4mpeg on standard output.\n"
          "  --aspect and --size are per eye, in display geometry.\n";
 }
@@ -160,6 +161,10 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       SR_RETURN_IF_ERROR(value(&cl.stats_json));
     } else if (arg == "--export-warp") {
       SR_RETURN_IF_ERROR(value(&cl.export_warp));
+    } else if (arg == "--record") {
+      SR_RETURN_IF_ERROR(value(&cl.record));
+    } else if (arg == "--verify") {
+      SR_RETURN_IF_ERROR(value(&cl.verify));
     } else if (arg == "--quiet" || arg == "-q") {
       cl.quiet = true;
     } else {

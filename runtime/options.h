@@ -27,6 +27,8 @@ struct CommandLine {
   int crf = 18;
   std::string stats_json;
   std::string export_warp;
+  std::string record;   // --record FILE: per-frame hashes (frame_hash.h)
+  std::string verify;   // --verify FILE: check against such a file
   bool quiet = false;
   bool help = false;
 };

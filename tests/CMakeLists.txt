@@ -10,6 +10,11 @@ foreach(source ${SR_TEST_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source} test_support.cpp)
   target_link_libraries(${name} PRIVATE sr_runtime sr_sample GTest::gtest GTest::gtest_main)
+  # The allocation counter replaces operator new: only in the programs that
+  # count (others may replace it themselves).
+  if(name MATCHES "^test_alloc")
+    target_link_libraries(${name} PRIVATE sr_alloc_hooks)
+  endif()
   target_compile_definitions(${name} PRIVATE
     SR_BIN_DIR="${CMAKE_BINARY_DIR}/bin" SR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/stereo")

@@ -9,4 +9,4 @@ add_executable(stereoretarget-sample sample/sample_main.cpp)
 target_link_libraries(stereoretarget-sample PRIVATE sr_sample)
 
 add_executable(stereoretarget stereoretarget_main.cpp)
-target_link_libraries(stereoretarget PRIVATE sr_runtime)
+target_link_libraries(stereoretarget PRIVATE sr_runtime sr_alloc_hooks)
