@@ -4,8 +4,21 @@ target_include_directories(sr_runtime_core PUBLIC ${PROJECT_SOURCE_DIR})
 
 # sr_runtime: methods, renderer and the pipeline.
 file(GLOB SR_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/image.cpp ${CMAKE_CURRENT_SOURCE_DIR}/mesh.cpp)
+list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/image.cpp ${CMAKE_CURRENT_SOURCE_DIR}/mesh.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/c_api.cpp)
 add_library(sr_runtime STATIC ${SR_RUNTIME_SOURCES})
 target_link_libraries(sr_runtime PUBLIC sr_runtime_core sr_analysis sr_io sr_solver sr_platform nlohmann_json::nlohmann_json Threads::Threads)
 
 add_subdirectory(analysis)
+
+# libstereoretarget: the embedding library, a shared object that exports only
+# the C interface of stereoretarget.h (everything else has hidden visibility).
+add_library(sr_shared SHARED c_api.cpp)
+target_link_libraries(sr_shared PRIVATE $<BUILD_INTERFACE:sr_runtime>)
+target_include_directories(sr_shared INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/stereoretarget>)
+set_target_properties(sr_shared PROPERTIES OUTPUT_NAME stereoretarget EXPORT_NAME stereoretarget
+  VERSION ${PROJECT_VERSION} SOVERSION ${PROJECT_VERSION_MAJOR})
+target_compile_definitions(sr_shared PRIVATE SR_VERSION_STRING="${PROJECT_VERSION}")
+target_link_options(sr_shared PRIVATE -Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/stereoretarget.map)
+set_property(TARGET sr_shared APPEND PROPERTY LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/stereoretarget.map)

@@ -10,3 +10,8 @@ target_link_libraries(stereoretarget-sample PRIVATE sr_sample)
 
 add_executable(stereoretarget stereoretarget_main.cpp)
 target_link_libraries(stereoretarget PRIVATE sr_runtime sr_alloc_hooks)
+
+# The embedding example, built in-tree against the shared library; a test
+# also builds it against the installed package (tests/test_install.cpp).
+add_executable(embed_example embed_example.c)
+target_link_libraries(embed_example PRIVATE sr_shared)
