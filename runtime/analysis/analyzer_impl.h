@@ -1,0 +1,90 @@
+#pragma once
+// SignificanceAnalyzer's state, shared by significance.cpp (the analysis) and
+// debug_images.cpp (the pictures). Internal to runtime/analysis/.
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "runtime/analysis/kernels.h"
+#include "runtime/analysis/segmentation.h"
+#include "runtime/analysis/significance.h"
+
+namespace sr {
+
+struct SignificanceAnalyzer::Impl {
+  static constexpr int kColourBins = 1024;      // 4 luma x 16 x 16 chroma levels
+  static constexpr int kEllipseSamples = 256;   // boundary points for distances
+  static constexpr int kSaliencyBins = 256;     // histogram for the percentiles
+
+  AnalysisSettings s;
+  bool opened = false;
+  int eyes = 2;
+  int dw = 0, dh = 0;  // display eye
+  int aw = 0, ah = 0;  // analysis
+  int cw = 0, ch = 0;  // coarse (half analysis)
+  int n = 0;           // analysis pixels per eye
+  double ax_to_display = 1, ay_to_display = 1;  // display px per analysis px
+  bool shrink_width = true, shrink_height = false;
+
+  analysis::BoxDownscaler down_y, down_c;
+  struct Eye {
+    analysis::Plane8 y, u, v;          // analysis resolution
+    analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features
+    analysis::Plane8 coarse, prev_coarse;
+    analysis::PlaneF colour, motion_c, depth_c, cue_a, saliency, significance;
+    std::vector<int32_t> ids;          // object id per analysis pixel
+    Ellipse ellipse;
+    // Significant-object extents per analysis row / column (-1: none).
+    std::vector<int32_t> row_min, row_max, col_min, col_max;
+  } eye[2];
+  analysis::Plane8 tmp8;
+  analysis::PlaneF tmpf, tmpf2, tmpc, tmpc2;
+  bool have_prev = false;
+  float gx = 0, gy = 0;  // camera motion, coarse px
+
+  analysis::GlobalMotion motion;
+  analysis::DisparityMatcher matcher;
+  analysis::PlaneF disp_c, conf_c, ones_c, disp_c_right, disp_a;
+  std::vector<uint32_t> hist_n, hist_y, hist_u, hist_v;
+  std::vector<int32_t> occupied;
+  std::vector<float> bin_contrast;
+  std::vector<uint32_t> value_hist;  // scratch histogram for percentiles
+
+  analysis::VolumeSegmenter segmenter;
+  // Per component of this frame, and of the previous one (for the running
+  // means that make the significance volumetric).
+  std::vector<double> sal_sum, vol, prev_sal_sum, prev_vol, mean_sal, volume;
+  std::vector<double> frame_sal;
+  std::vector<int32_t> frame_pix[2];
+  std::vector<float> w;
+  std::vector<AnalysisObject> objects;
+  int object_count = 0;
+
+  std::vector<uint8_t> protect_mask;  // analysis pixels, 1 = marked by the user
+  bool any_protect = false;
+
+  // Grid: analysis pixel ranges of quads; ellipse unit circle.
+  std::vector<int32_t> qx0, qx1, qy0, qy1;
+  std::vector<int32_t> quad_count, touched;
+  std::array<double, kEllipseSamples> circle_c{}, circle_s{};
+
+  int64_t last_frame = -1;
+  AnalysisFrameStats last_stats;
+  GridSignificance last_grid[2];
+
+  Status open(const AnalysisSettings& settings);
+  Status analyze(const Image420& left, const Image420* right, int64_t frame_index, GridSignificance* out_left,
+                 GridSignificance* out_right, AnalysisFrameStats* stats);
+  void prepare_eye(const Image420& img, Eye& e);
+  void colour_cue(Eye& e);
+  void motion_cue(Eye& e);
+  void depth_cue(const analysis::PlaneF& disp, const analysis::PlaneF& conf, Eye& e);
+  void combine_saliency(Eye& e, bool with_depth, bool with_motion);
+  void object_significance();
+  void significant_content(Eye& e);
+  void boundary_weights(const Eye& e, GridSignificance* out) const;
+  void quad_objects(const Eye& e, int eye_index, GridSignificance* out);
+  float percentile(const float* values, int count, double q, int stride_values = 1);
+};
+
+}  // namespace sr

@@ -1,0 +1,310 @@
+#include "runtime/analysis/kernels.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <limits>
+
+namespace sr::analysis {
+
+void BoxDownscaler::open(int src_w, int src_h, int dst_w, int dst_h) {
+  src_w_ = src_w, src_h_ = src_h, dst_w_ = dst_w, dst_h_ = dst_h;
+  x0_.assign(dst_w, 0), x1_.assign(dst_w, 0), y0_.assign(dst_h, 0), y1_.assign(dst_h, 0);
+  for (int i = 0; i < dst_w; ++i) {
+    x0_[i] = static_cast<int>(static_cast<int64_t>(i) * src_w / dst_w);
+    x1_[i] = std::max(x0_[i] + 1, static_cast<int>(static_cast<int64_t>(i + 1) * src_w / dst_w));
+    x1_[i] = std::min(x1_[i], src_w);
+  }
+  for (int j = 0; j < dst_h; ++j) {
+    y0_[j] = static_cast<int>(static_cast<int64_t>(j) * src_h / dst_h);
+    y1_[j] = std::max(y0_[j] + 1, static_cast<int>(static_cast<int64_t>(j + 1) * src_h / dst_h));
+    y1_[j] = std::min(y1_[j], src_h);
+  }
+  acc_.assign(src_w, 0);
+}
+
+void BoxDownscaler::run(const uint8_t* src, int src_stride, Plane8* dst) {
+  uint16_t* acc = acc_.data();
+  for (int j = 0; j < dst_h_; ++j) {
+    // Tall boxes are sampled every stride-th row (at most 5 rows per box,
+    // plenty for a saliency-scale picture; halves the reads at 1080p).
+    const int rows = y1_[j] - y0_[j];
+    const int stride = std::max(1, rows / 3);
+    const uint8_t* r0 = src + static_cast<std::ptrdiff_t>(y0_[j]) * src_stride;
+    for (int x = 0; x < src_w_; ++x) acc[x] = r0[x];
+    int used = 1;
+    for (int y = y0_[j] + stride; y < y1_[j]; y += stride, ++used) {
+      const uint8_t* r = src + static_cast<std::ptrdiff_t>(y) * src_stride;
+      for (int x = 0; x < src_w_; ++x) acc[x] = static_cast<uint16_t>(acc[x] + r[x]);
+    }
+    uint8_t* out = dst->row(j);
+    for (int i = 0; i < dst_w_; ++i) {
+      uint32_t s = 0;
+      for (int x = x0_[i]; x < x1_[i]; ++x) s += acc[x];
+      const uint32_t n = static_cast<uint32_t>(used) * static_cast<uint32_t>(x1_[i] - x0_[i]);
+      out[i] = static_cast<uint8_t>((s + n / 2) / n);
+    }
+  }
+}
+
+void blur121(const Plane8& in, Plane8* tmp, Plane8* out) {
+  const int w = in.width, h = in.height;
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* a = in.row(std::max(0, y - 1));
+    const uint8_t* b = in.row(y);
+    const uint8_t* c = in.row(std::min(h - 1, y + 1));
+    uint8_t* t = tmp->row(y);
+    for (int x = 0; x < w; ++x) t[x] = static_cast<uint8_t>((a[x] + 2 * b[x] + c[x] + 2) >> 2);
+  }
+  for (int y = 0; y < h; ++y) {
+    const uint8_t* t = tmp->row(y);
+    uint8_t* o = out->row(y);
+    o[0] = static_cast<uint8_t>((3 * t[0] + t[std::min(1, w - 1)] + 2) >> 2);
+    for (int x = 1; x < w - 1; ++x) o[x] = static_cast<uint8_t>((t[x - 1] + 2 * t[x] + t[x + 1] + 2) >> 2);
+    if (w > 1) o[w - 1] = static_cast<uint8_t>((t[w - 2] + 3 * t[w - 1] + 2) >> 2);
+  }
+}
+
+void half_size(const Plane8& in, Plane8* out) {
+  const int w = in.width, h = in.height;
+  for (int j = 0; j < out->height; ++j) {
+    const uint8_t* a = in.row(std::min(h - 1, 2 * j));
+    const uint8_t* b = in.row(std::min(h - 1, 2 * j + 1));
+    uint8_t* o = out->row(j);
+    for (int i = 0; i < out->width; ++i) {
+      const int x0 = std::min(w - 1, 2 * i), x1 = std::min(w - 1, 2 * i + 1);
+      o[i] = static_cast<uint8_t>((a[x0] + a[x1] + b[x0] + b[x1] + 2) >> 2);
+    }
+  }
+}
+
+void box_mean(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
+  const int w = in.width, h = in.height;
+  // Vertical then horizontal, each a sum over the clamped window divided by
+  // its length; a direct sum (not a running one) so rounding never drifts
+  // along the row. Windows are small (r <= 4).
+  for (int y = 0; y < h; ++y) {
+    const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+    const float inv = 1.0f / static_cast<float>(y1 - y0 + 1);
+    float* t = tmp->row(y);
+    for (int x = 0; x < w; ++x) t[x] = 0;
+    for (int yy = y0; yy <= y1; ++yy) {
+      const float* s = in.row(yy);
+      for (int x = 0; x < w; ++x) t[x] += s[x];
+    }
+    for (int x = 0; x < w; ++x) t[x] *= inv;
+  }
+  for (int y = 0; y < h; ++y) {
+    const float* t = tmp->row(y);
+    float* o = out->row(y);
+    for (int x = 0; x < w; ++x) {
+      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+      float s = 0;
+      for (int xx = x0; xx <= x1; ++xx) s += t[xx];
+      o[x] = s / static_cast<float>(x1 - x0 + 1);
+    }
+  }
+}
+
+void upscale_bilinear(const PlaneF& in, float scale, PlaneF* out) {
+  const float fx = static_cast<float>(in.width) / static_cast<float>(out->width);
+  const float fy = static_cast<float>(in.height) / static_cast<float>(out->height);
+  for (int y = 0; y < out->height; ++y) {
+    float sy = (static_cast<float>(y) + 0.5f) * fy - 0.5f;
+    sy = std::clamp(sy, 0.0f, static_cast<float>(in.height - 1));
+    const int y0 = std::min(static_cast<int>(sy), in.height - 1), y1 = std::min(y0 + 1, in.height - 1);
+    const float ty = sy - static_cast<float>(y0);
+    const float* a = in.row(y0);
+    const float* b = in.row(y1);
+    float* o = out->row(y);
+    for (int x = 0; x < out->width; ++x) {
+      float sx = (static_cast<float>(x) + 0.5f) * fx - 0.5f;
+      sx = std::clamp(sx, 0.0f, static_cast<float>(in.width - 1));
+      const int x0 = std::min(static_cast<int>(sx), in.width - 1), x1 = std::min(x0 + 1, in.width - 1);
+      const float tx = sx - static_cast<float>(x0);
+      const float top = a[x0] + (a[x1] - a[x0]) * tx;
+      const float bottom = b[x0] + (b[x1] - b[x0]) * tx;
+      o[x] = (top + (bottom - top) * ty) * scale;
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------
+
+void GlobalMotion::open(int coarse_w, int coarse_h, int range_quarter_px) {
+  range_ = range_quarter_px;
+  qcur_.allocate((coarse_w + 1) / 2, (coarse_h + 1) / 2);
+  qprev_.allocate((coarse_w + 1) / 2, (coarse_h + 1) / 2);
+}
+
+namespace {
+
+// Mean absolute difference of cur(p) and prev(p - (dx, dy)) over the inner
+// window [m, w - m) x [m, h - m), the same pixels for every shift <= m.
+double shifted_mad(const Plane8& cur, const Plane8& prev, int dx, int dy, int m) {
+  const int w = cur.width, h = cur.height;
+  uint64_t s = 0;
+  for (int y = m; y < h - m; ++y) {
+    const uint8_t* c = cur.row(y);
+    const uint8_t* p = prev.row(y - dy) - dx;
+    uint32_t rs = 0;
+    for (int x = m; x < w - m; ++x) rs += static_cast<uint32_t>(std::abs(c[x] - p[x]));
+    s += rs;
+  }
+  const int64_t n = static_cast<int64_t>(std::max(1, w - 2 * m)) * std::max(1, h - 2 * m);
+  return static_cast<double>(s) / static_cast<double>(n);
+}
+
+double parabola_offset(double cm, double c0, double cp) {
+  const double den = cm - 2 * c0 + cp;
+  if (!(den > 0)) return 0;
+  return std::clamp(0.5 * (cm - cp) / den, -0.5, 0.5);
+}
+
+}  // namespace
+
+void GlobalMotion::estimate(const Plane8& cur, const Plane8& prev, float* gx, float* gy) {
+  half_size(cur, &qcur_);
+  half_size(prev, &qprev_);
+  const int r = std::max(0, std::min(range_, std::min(qcur_.width, qcur_.height) / 4));
+  int bx = 0, by = 0;
+  double best = std::numeric_limits<double>::infinity();
+  for (int dy = -r; dy <= r; ++dy)
+    for (int dx = -r; dx <= r; ++dx) {
+      // A slight preference for small shifts breaks ties on flat content.
+      const double c = shifted_mad(qcur_, qprev_, dx, dy, r) * (1.0 + 0.002 * (std::abs(dx) + std::abs(dy)));
+      if (c < best) best = c, bx = dx, by = dy;
+    }
+  // Refine at coarse size: +-1 around twice the quarter-size shift.
+  const int m = 2 * r + 2;
+  int cx = 2 * bx, cy = 2 * by;
+  double c3[3][3];
+  double cbest = std::numeric_limits<double>::infinity();
+  int rx = 0, ry = 0;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) {
+      c3[dy + 1][dx + 1] = shifted_mad(cur, prev, cx + dx, cy + dy, m);
+      if (c3[dy + 1][dx + 1] < cbest) cbest = c3[dy + 1][dx + 1], rx = dx, ry = dy;
+    }
+  cx += rx, cy += ry;
+  // Sub-pixel from the costs around the refined minimum (recomputed when the
+  // minimum moved to the edge of the 3x3 block).
+  const double c0 = shifted_mad(cur, prev, cx, cy, m + 1);
+  const double cxm = shifted_mad(cur, prev, cx - 1, cy, m + 1), cxp = shifted_mad(cur, prev, cx + 1, cy, m + 1);
+  const double cym = shifted_mad(cur, prev, cx, cy - 1, m + 1), cyp = shifted_mad(cur, prev, cx, cy + 1, m + 1);
+  *gx = static_cast<float>(cx + parabola_offset(cxm, c0, cxp));
+  *gy = static_cast<float>(cy + parabola_offset(cym, c0, cyp));
+}
+
+// ---------------------------------------------------------------------------
+
+void DisparityMatcher::open(int w, int h, int range, int radius) {
+  range_ = range, radius_ = radius;
+  diff_.allocate(w, h);
+  vsum_.allocate(w, h);
+  cost_.allocate(w, h), prev_cost_.allocate(w, h), best_.allocate(w, h);
+  c_minus_.allocate(w, h), c_plus_.allocate(w, h), sum_.allocate(w, h);
+  best_d_.allocate(w, h);
+}
+
+void DisparityMatcher::run(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence) {
+  const int w = left.width, h = left.height, r = radius_;
+  constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
+  std::fill(best_.px.begin(), best_.px.end(), kInf);
+  std::fill(sum_.px.begin(), sum_.px.end(), 0u);
+  std::fill(c_plus_.px.begin(), c_plus_.px.end(), kInf);
+  std::fill(c_minus_.px.begin(), c_minus_.px.end(), kInf);
+  std::fill(best_d_.px.begin(), best_d_.px.end(), static_cast<int16_t>(0));
+  for (int d = -range_; d <= range_; ++d) {
+    // Absolute differences left(x) - right(x - d), the right row clamped at
+    // its ends (replicated edge pixels: flat content stays flat).
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* l = left.row(y);
+      const uint8_t* rr = right.row(y);
+      uint16_t* o = diff_.row(y);
+      const int xa = std::clamp(d, 0, w), xb = std::clamp(w + d, 0, w);
+      for (int x = 0; x < xa; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[0]));
+      for (int x = xa; x < xb; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[x - d]));
+      for (int x = xb; x < w; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[w - 1]));
+    }
+    // Window sums: vertical, then horizontal (clamped windows at the edges,
+    // scaled to the full window area so costs stay comparable).
+    for (int y = 0; y < h; ++y) {
+      uint32_t* v = vsum_.row(y);
+      for (int x = 0; x < w; ++x) v[x] = 0;
+      const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+      for (int yy = y0; yy <= y1; ++yy) {
+        const uint16_t* s = diff_.row(yy);
+        for (int x = 0; x < w; ++x) v[x] += s[x];
+      }
+      const uint32_t rows = static_cast<uint32_t>(y1 - y0 + 1);
+      const uint32_t full = static_cast<uint32_t>(2 * r + 1);
+      uint32_t* c = cost_.row(y);
+      uint32_t run = 0;
+      for (int x = 0; x <= std::min(r, w - 1); ++x) run += v[x];
+      for (int x = 0; x < w; ++x) {
+        const int x0 = x - r, x1 = x + r;
+        const uint32_t cols = static_cast<uint32_t>(std::min(w - 1, x1) - std::max(0, x0) + 1);
+        c[x] = (rows == full && cols == full) ? run : run * (full * full) / (rows * cols);
+        if (x1 + 1 < w) run += v[x1 + 1];
+        if (x0 >= 0) run -= v[x0];
+      }
+    }
+    for (int i = 0; i < w * h; ++i) {
+      const uint32_t c = cost_.px[i];
+      sum_.px[i] += c;
+      if (c < best_.px[i]) {
+        c_minus_.px[i] = d > -range_ ? prev_cost_.px[i] : kInf;
+        best_.px[i] = c;
+        best_d_.px[i] = static_cast<int16_t>(d);
+        c_plus_.px[i] = kInf;
+      } else if (best_d_.px[i] == d - 1) {
+        c_plus_.px[i] = c;
+      }
+    }
+    std::swap(cost_, prev_cost_);
+  }
+  const double candidates = 2.0 * range_ + 1.0;
+  // Flat content matches everywhere: relative to at least 4 levels per
+  // window pixel, its confidence stays near 0.
+  const double floor = 4.0 * (2 * r + 1) * (2 * r + 1);
+  for (int i = 0; i < w * h; ++i) {
+    const double b = best_.px[i];
+    double off = 0;
+    if (c_minus_.px[i] != kInf && c_plus_.px[i] != kInf) off = parabola_offset(c_minus_.px[i], b, c_plus_.px[i]);
+    disparity->px[i] = static_cast<float>(best_d_.px[i] + off);
+    const double mean = static_cast<double>(sum_.px[i]) / candidates;
+    confidence->px[i] = static_cast<float>(std::clamp((mean - b) / std::max(mean, floor), 0.0, 1.0));
+  }
+}
+
+void warp_disparity_to_right(const PlaneF& left, PlaneF* right) {
+  const int w = left.width, h = left.height;
+  constexpr float kEmpty = -std::numeric_limits<float>::infinity();
+  for (int y = 0; y < h; ++y) {
+    const float* l = left.row(y);
+    float* o = right->row(y);
+    for (int x = 0; x < w; ++x) o[x] = kEmpty;
+    for (int x = 0; x < w; ++x) {
+      const int xr = static_cast<int>(std::lround(static_cast<float>(x) - l[x]));
+      if (xr >= 0 && xr < w && l[x] > o[xr]) o[xr] = l[x];
+    }
+    // Holes: the farther of the nearest filled neighbours.
+    float last = kEmpty;
+    for (int x = 0; x < w; ++x) {
+      if (o[x] != kEmpty) {
+        last = o[x];
+        continue;
+      }
+      int n = x + 1;
+      while (n < w && o[n] == kEmpty) ++n;
+      const float next = n < w ? o[n] : kEmpty;
+      float fill = last == kEmpty ? next : next == kEmpty ? last : std::min(last, next);
+      if (fill == kEmpty) fill = 0;
+      for (int k = x; k < n; ++k) o[k] = fill;
+      x = n - 1;
+    }
+  }
+}
+
+}  // namespace sr::analysis

@@ -1,2 +1,0 @@
-// Replaced by the significance stage.
-namespace sr::analysis { int placeholder() { return 0; } }
