@@ -5,7 +5,10 @@
 #include <cstdint>
 #include <utility>
 
-// The reference renderer. Conventions (render.h, mesh.h):
+#include "runtime/render_internal.h"
+
+// The reference renderer and the pieces of the algorithm both renderers
+// share. Conventions (render.h, render_internal.h, mesh.h):
 //
 // * Spaces. Rasterisation runs in the output eye's stored luma pixels: a
 //   warped point w maps to ((w.x - crop.x) * out_stored_w / crop.width,
@@ -13,10 +16,10 @@
 //   centred at (u + 0.5, v + 0.5), i.e. at the warped display point
 //   crop + ((u + 0.5) * display_w / stored_w, (v + 0.5) * display_h /
 //   stored_h). Source vertices are taken to the source's stored luma pixels:
-//   s * (source.width() / source_display.width, ...). Luma is then sampled at
-//   (sx - 0.5, sy - 0.5) in pixel-index space, chroma at (sx / 2 - 0.5,
-//   sy / 2 - 0.5); chroma sample (j, k) is centred at stored luma position
-//   (2j + 1, 2k + 1).
+//   s * (source.width() / source_display.width, ...). A chroma plane's
+//   source position is the luma one halved (chroma sample j covers luma
+//   [2j, 2j + 2)); chroma sample (j, k) of the output is centred at stored
+//   luma position (2j + 1, 2k + 1).
 //
 // * Coverage is exact: vertices are snapped to 1/256 of a stored pixel and
 //   the edge functions are evaluated in 64-bit integers, so the two
@@ -29,9 +32,11 @@
 //   the part of its footprint inside the image (the centre of the last luma
 //   pixel) instead. Its colour is still interpolated at its true centre.
 //
-// * Interpolation runs in double from the unsnapped vertices (so snapping
-//   never perturbs the colours: an identity mesh copies bit exactly), as the
-//   per-triangle affine map output -> source.
+// * The affine map output -> source is computed in double from the
+//   unsnapped vertices (so snapping never perturbs the colours), then
+//   rounded once per triangle and plane to 1/65536 of a source sample
+//   (PlaneMap): an identity mesh copies bit exactly and an integer
+//   translation shifts exactly.
 //
 // * Folded (negatively oriented) triangles are drawn too, like a GPU with
 //   culling off; they count negatively in the coverage statistic, so a mesh
@@ -43,41 +48,12 @@
 // * No allocation: everything lives on the stack.
 
 namespace sr {
+namespace render_detail {
 namespace {
 
-constexpr int kSubpixelBits = 8;
-constexpr int64_t kSubpixelOne = int64_t{1} << kSubpixelBits;
-constexpr double kSubpixelScale = static_cast<double>(kSubpixelOne);
-constexpr double kMaxCoordinate = 1 << 20;  // stored pixels, either space
-
-struct Vec2d {
-  double x = 0, y = 0;
-};
-
-// The scales between the mesh's display coordinates and stored pixels.
-struct Spaces {
-  double crop_x = 0, crop_y = 0;
-  double out_x_scale = 1, out_y_scale = 1;  // warped display -> output stored
-  double src_x_scale = 1, src_y_scale = 1;  // source display -> source stored
-};
-
-// One triangle ready for rasterisation, positively oriented.
-struct Triangle {
-  int64_t x[3], y[3];        // snapped output stored position, 1/256 px
-  int64_t min_x, max_x, min_y, max_y;
-  Vec2d origin;              // output stored position of vertex 0
-  Vec2d source_origin;       // source stored position of vertex 0
-  double m00, m01, m10, m11; // d source / d output
-  int sign;                  // +1, or -1 when the mesh had it folded
-
-  // Source stored luma position of the output stored luma point p.
-  Vec2d source_at(double px, double py) const {
-    const double dx = px - origin.x, dy = py - origin.y;
-    return {source_origin.x + m00 * dx + m01 * dy, source_origin.y + m10 * dx + m11 * dy};
-  }
-};
-
 bool usable(double v) { return std::isfinite(v) && std::fabs(v) <= kMaxCoordinate; }
+
+}  // namespace
 
 bool setup_triangle(const WarpMesh& mesh, const Spaces& sp, int i0, int i1, int i2, Triangle* t) {
   const int idx[3] = {i0, i1, i2};
@@ -121,85 +97,78 @@ bool setup_triangle(const WarpMesh& mesh, const Spaces& sp, int i0, int i1, int 
     det = e1.x * e2.y - e1.y * e2.x;
   }
   const Vec2d f1{s[1].x - s[0].x, s[1].y - s[0].y}, f2{s[2].x - s[0].x, s[2].y - s[0].y};
-  t->m00 = (f1.x * e2.y - f2.x * e1.y) / det;
-  t->m01 = (f2.x * e1.x - f1.x * e2.x) / det;
-  t->m10 = (f1.y * e2.y - f2.y * e1.y) / det;
-  t->m11 = (f2.y * e1.x - f1.y * e2.x) / det;
+  const auto slope = [](double m) { return std::clamp(m, -kMaxSlope, kMaxSlope); };
+  t->m00 = slope((f1.x * e2.y - f2.x * e1.y) / det);
+  t->m01 = slope((f2.x * e1.x - f1.x * e2.x) / det);
+  t->m10 = slope((f1.y * e2.y - f2.y * e1.y) / det);
+  t->m11 = slope((f2.y * e1.x - f1.y * e2.x) / det);
   t->origin = o[0];
   t->source_origin = s[0];
   return true;
 }
 
-// The samples of one plane, in the output's stored luma coordinates.
-struct PlaneGrid {
-  int width = 0, height = 0;            // samples of the plane
-  int luma_width = 0, luma_height = 0;  // the output's stored luma size
-  int shift = 0;                        // 0 luma, 1 chroma
-
-  // Fixed-point test coordinate of sample i along an axis of `luma_n` luma
-  // pixels: the centre of the sample's footprint clipped to the image.
-  int64_t test_coordinate(int i, int luma_n) const {
-    const int64_t lo = int64_t{i} << shift;
-    const int64_t hi = std::min<int64_t>(lo + (int64_t{1} << shift), luma_n);
-    return (lo + hi) * (kSubpixelOne / 2);
-  }
-  // True centre of sample i, in stored luma pixels: i + 0.5 or 2i + 1.
-  double centre(int i) const { return (i + 0.5) * static_cast<double>(1 << shift); }
-};
-
-int64_t floor_div(int64_t a, int64_t b) {  // b > 0
-  const int64_t q = a / b;
-  return (a % b != 0 && a < 0) ? q - 1 : q;
+bool triangle_box(const Triangle& t, const PlaneGrid& g, SampleBox* box) {
+  const int64_t footprint = kSubpixelOne << g.shift;
+  box->i0 = static_cast<int>(std::max<int64_t>(0, floor_div(t.min_x, footprint)));
+  box->i1 = static_cast<int>(std::min<int64_t>(g.width - 1, floor_div(t.max_x, footprint)));
+  box->k0 = static_cast<int>(std::max<int64_t>(0, floor_div(t.min_y, footprint)));
+  box->k1 = static_cast<int>(std::min<int64_t>(g.height - 1, floor_div(t.max_y, footprint)));
+  return box->i0 <= box->i1 && box->k0 <= box->k1;
 }
 
-// Calls visit(i, k) for every sample (i, k) of the plane the triangle covers.
-template <class Visit>
-void rasterise(const Triangle& t, const PlaneGrid& g, Visit&& visit) {
-  const int64_t footprint = kSubpixelOne << g.shift;
-  const int i0 = static_cast<int>(std::max<int64_t>(0, floor_div(t.min_x, footprint)));
-  const int i1 = static_cast<int>(std::min<int64_t>(g.width - 1, floor_div(t.max_x, footprint)));
-  const int k0 = static_cast<int>(std::max<int64_t>(0, floor_div(t.min_y, footprint)));
-  const int k1 = static_cast<int>(std::min<int64_t>(g.height - 1, floor_div(t.max_y, footprint)));
-  if (i0 > i1 || k0 > k1) return;
-
+Edges triangle_edges(const Triangle& t) {
   // Edge a -> b: E(p) = dx (py - ay) - dy (px - ax), positive inside. A
   // sample exactly on the edge belongs to the triangle when the edge is a
   // top edge (horizontal, interior below: dy == 0, dx > 0) or a left edge
   // (interior to its right: dy < 0); the triangle across the edge traverses
   // it the other way round and so gets the opposite answer.
-  int64_t dx[3], dy[3], bias[3];
-  for (int e = 0; e < 3; ++e) {
-    const int a = e, b = (e + 1) % 3;
-    dx[e] = t.x[b] - t.x[a];
-    dy[e] = t.y[b] - t.y[a];
-    const bool top_left = dy[e] < 0 || (dy[e] == 0 && dx[e] > 0);
-    bias[e] = top_left ? 0 : -1;  // inside iff E + bias >= 0
+  Edges e;
+  for (int k = 0; k < 3; ++k) {
+    const int a = k, b = (k + 1) % 3;
+    e.dx[k] = t.x[b] - t.x[a];
+    e.dy[k] = t.y[b] - t.y[a];
+    const bool top_left = e.dy[k] < 0 || (e.dy[k] == 0 && e.dx[k] > 0);
+    e.bias[k] = top_left ? 0 : -1;  // inside iff E + bias >= 0
   }
-  for (int k = k0; k <= k1; ++k) {
-    const int64_t py = g.test_coordinate(k, g.luma_height);
-    int64_t row[3];
-    for (int e = 0; e < 3; ++e) row[e] = dx[e] * (py - t.y[e]) + dy[e] * t.x[e] + bias[e];
-    for (int i = i0; i <= i1; ++i) {
-      const int64_t px = g.test_coordinate(i, g.luma_width);
-      if (row[0] - dy[0] * px >= 0 && row[1] - dy[1] * px >= 0 && row[2] - dy[2] * px >= 0) visit(i, k);
-    }
-  }
+  return e;
 }
 
-// Bilinear sample of a plane at pixel-index coordinates (x, y), clamped to
-// the edge, rounded to nearest.
-uint8_t sample_bilinear(const uint8_t* base, int stride, int w, int h, double x, double y) {
-  x = std::clamp(x, 0.0, static_cast<double>(w - 1));
-  y = std::clamp(y, 0.0, static_cast<double>(h - 1));
-  const int x0 = static_cast<int>(x), y0 = static_cast<int>(y);  // floor: x, y >= 0
-  const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
-  const double fx = x - x0, fy = y - y0;
-  const uint8_t* r0 = base + static_cast<std::ptrdiff_t>(y0) * stride;
-  const uint8_t* r1 = base + static_cast<std::ptrdiff_t>(y1) * stride;
-  const double top = r0[x0] * (1.0 - fx) + r0[x1] * fx;
-  const double bottom = r1[x0] * (1.0 - fx) + r1[x1] * fx;
-  const double v = std::floor(top * (1.0 - fy) + bottom * fy + 0.5);
-  return static_cast<uint8_t>(std::clamp(v, 0.0, 255.0));
+AxisFilter make_axis_filter(double extent) {
+  AxisFilter f;
+  // NaN cannot reach here (finite vertices, clamped slopes); the clamp keeps
+  // the box between one sample (bilinear) and kMaxFootprint.
+  const double w = std::clamp(extent * kWeightOne, double{kWeightOne}, double{kMaxFootprint * kWeightOne});
+  f.width = static_cast<int32_t>(std::lround(w));
+  // Capped at 65534 (width 256) so that recip / 2 fits int16; for
+  // overlaps <= 256 that still gives (overlap * 65534 + 2^15) >> 16 ==
+  // overlap, the exact bilinear weight.
+  f.recip = static_cast<int32_t>(std::min<int64_t>(65534, 2 * (((int64_t{1} << 23) + f.width / 2) / f.width)));
+  // Tap k is touched when k * 256 < t + width for some t <= 255.
+  f.taps = (kWeightOne - 2 + f.width) / kWeightOne + 1;
+  f.half = int64_t{f.width} << (kCoordBits - kWeightBits - 1);
+  return f;
+}
+
+PlaneMap make_plane_map(const Triangle& t, const PlaneGrid& g, const SampleBox& box) {
+  PlaneMap m;
+  m.ia = box.i0;
+  m.ka = box.k0;
+  // One output sample of the plane is 2^shift luma px, one source sample
+  // 2^shift luma px too: the plane's map has the luma map's slopes.
+  const double plane_scale = 1.0 / (1 << g.shift);
+  const Vec2d a = t.source_at(g.centre(box.i0), g.centre(box.k0));
+  const auto fixed = [](double v) { return std::llround(v * static_cast<double>(kCoordOne)); };
+  m.ax = fixed(a.x * plane_scale);
+  m.ay = fixed(a.y * plane_scale);
+  m.bx = fixed(t.m00);
+  m.cx = fixed(t.m01);
+  m.by = fixed(t.m10);
+  m.cy = fixed(t.m11);
+  // The output sample's footprint (a unit square) maps to a parallelogram
+  // of this bounding box in source samples.
+  m.fx = make_axis_filter(std::fabs(t.m00) + std::fabs(t.m01));
+  m.fy = make_axis_filter(std::fabs(t.m10) + std::fabs(t.m11));
+  return m;
 }
 
 bool mesh_is_valid(const WarpMesh& mesh) {
@@ -229,17 +198,28 @@ PlaneGrid plane_grid(Size out_stored, int plane) {
   return g;
 }
 
-// Calls per_triangle(t) for both triangles of every quad, row by row.
-template <class PerTriangle>
-void for_each_triangle(const WarpMesh& mesh, const Spaces& sp, PerTriangle&& per_triangle) {
-  Triangle t;
-  for (int r = 0; r < mesh.rows; ++r)
-    for (int c = 0; c < mesh.cols; ++c) {
-      const int v00 = mesh.vertex_index(c, r), v10 = mesh.vertex_index(c + 1, r);
-      const int v01 = mesh.vertex_index(c, r + 1), v11 = mesh.vertex_index(c + 1, r + 1);
-      if (setup_triangle(mesh, sp, v00, v10, v11, &t)) per_triangle(t);
-      if (setup_triangle(mesh, sp, v00, v11, v01, &t)) per_triangle(t);
+}  // namespace render_detail
+
+namespace {
+
+using namespace render_detail;
+
+// Calls visit(i, k) for every sample (i, k) of the plane the triangle
+// covers: the edge functions tested sample by sample.
+template <class Visit>
+void rasterise(const Triangle& t, const PlaneGrid& g, Visit&& visit) {
+  SampleBox box;
+  if (!triangle_box(t, g, &box)) return;
+  const Edges e = triangle_edges(t);
+  for (int k = box.k0; k <= box.k1; ++k) {
+    const int64_t py = g.test_coordinate(k, g.luma_height);
+    int64_t row[3];
+    for (int j = 0; j < 3; ++j) row[j] = e.row_value(t, j, py);
+    for (int i = box.i0; i <= box.i1; ++i) {
+      const int64_t px = g.test_coordinate(i, g.luma_width);
+      if (row[0] - e.dy[0] * px >= 0 && row[1] - e.dy[1] * px >= 0 && row[2] - e.dy[2] * px >= 0) visit(i, k);
     }
+  }
 }
 
 }  // namespace
@@ -255,25 +235,24 @@ void render_mesh_reference(const Image420& source, Size source_display, const Wa
 
   const Spaces sp = make_spaces(mesh, out_stored, Size{source.width(), source.height()}, source_display);
   const PlaneGrid luma = plane_grid(out_stored, 0), chroma = plane_grid(out_stored, 1);
-  const int src_w[3] = {source.plane_width(0), source.plane_width(1), source.plane_width(2)};
-  const int src_h[3] = {source.plane_height(0), source.plane_height(1), source.plane_height(2)};
   int64_t covered = 0;
 
   for_each_triangle(mesh, sp, [&](const Triangle& t) {
-    int64_t hits = 0;
-    rasterise(t, luma, [&](int i, int k) {
-      const Vec2d s = t.source_at(luma.centre(i), luma.centre(k));
-      out.row(0, k)[i] =
-          sample_bilinear(source.data(0), source.stride(0), src_w[0], src_h[0], s.x - 0.5, s.y - 0.5);
-      ++hits;
-    });
-    covered += t.sign * hits;
-    rasterise(t, chroma, [&](int i, int k) {
-      const Vec2d s = t.source_at(chroma.centre(i), chroma.centre(k));
-      const double cx = s.x * 0.5 - 0.5, cy = s.y * 0.5 - 0.5;
-      out.row(1, k)[i] = sample_bilinear(source.data(1), source.stride(1), src_w[1], src_h[1], cx, cy);
-      out.row(2, k)[i] = sample_bilinear(source.data(2), source.stride(2), src_w[2], src_h[2], cx, cy);
-    });
+    for (int plane = 0; plane < 2; ++plane) {
+      const PlaneGrid& g = plane == 0 ? luma : chroma;
+      SampleBox box;
+      if (!triangle_box(t, g, &box)) continue;
+      const PlaneMap map = make_plane_map(t, g, box);
+      int64_t hits = 0;
+      rasterise(t, g, [&](int i, int k) {
+        const int64_t left = map.left(i, k), top = map.top(i, k);
+        for (int p = plane; p < (plane == 0 ? 1 : 3); ++p)
+          out.row(p, k)[i] = sample_box(source.data(p), source.stride(p), source.plane_width(p),
+                                        source.plane_height(p), left, top, map.fx, map.fy);
+        ++hits;
+      });
+      if (plane == 0) covered += t.sign * hits;
+    }
   });
   if (stats) stats->uncovered_pixels = luma_pixels - std::clamp<int64_t>(covered, 0, luma_pixels);
 }
