@@ -1,0 +1,215 @@
+#pragma once
+// The volumetric warp of Lin et al. (Section III-B, Eq. 2-6 minimised as
+// Eq. 9) over a sliding window of W frames, both eyes, solved by our own
+// preconditioned conjugate gradient. docs/SOLVER.md describes the energy as
+// implemented, the unknown layout, the eliminations and the preconditioner.
+//
+// Coordinates: display pixels of one eye (runtime/mesh.h). Internally the
+// solver works in the "shrink frame": the source eye with only the shrunk axis
+// changed (ALGORITHM.md clarification 8: a target of another aspect is a
+// shrink of one axis, then a uniform scale s); get_mesh() applies s.
+//
+// Memory: open() sizes everything; solve(), advance(), begin_scene() and
+// get_mesh() (on an allocated mesh) never allocate (tests/test_solver.cpp
+// counts operator new). Thread safety: none; one solver per thread.
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+#include <Eigen/SparseCore>
+
+#include "runtime/mesh.h"
+#include "runtime/status.h"
+#include "solver/grid_significance.h"
+
+namespace sr {
+
+struct WarpSolverSettings {
+  GridSpec grid;  // cells over the source eye, display pixels
+  int target_width = 0, target_height = 0;  // output eye, display pixels (critical region [0,W'] x [0,H'])
+  int eyes = 2;                             // 1 for mono
+  int window = 30, stride = 8;              // W and S (ALGORITHM.md clarification 7)
+  enum class Mode { kFloating, kFixed } mode = Mode::kFloating;
+  double alpha = 0.5, k_max = 100;  // Eq. 4
+  // Stopping rule: the Jacobi-scaled residual ||D^-1/2 (b - A x)|| relative to
+  // that of the uniform scale (the cold start), D = diag A, over the free
+  // unknowns, falls below tolerance.
+  // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md).
+  double tolerance = 3e-4;
+  int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
+  bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
+  bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
+  // Not in the sketch: the preconditioner, so tests and benchmarks can
+  // compare them. kTwoLevel is the shipped one.
+  enum class Preconditioner { kJacobi, kTimeLine, kTwoLevel } preconditioner = Preconditioner::kTwoLevel;
+  // kFixed only: the hard-boundary warp goes to this fraction of the way from
+  // the source size to the target size on the shrunk axis; a target-size crop
+  // placed by significance is then cut out of it (docs/SOLVER.md).
+  double fixed_warp_fraction = 0.5;
+};
+
+struct WindowReport {
+  bool fallback = false;            // the window was replaced by the linear method
+  const char* fallback_reason = "";  // static string: "degenerate", "no convergence", "nan", "fold", "coverage"
+  bool converged = false;
+  int iterations = 0;               // CG iterations, all rounds
+  double relative_residual = 0;     // of the last round, the stopping measure above
+  int fold_repairs = 0;             // rounds that stiffened folded quads
+  int coverage_repairs = 0;         // boundary vertices clamped to the crop edge (clarification 3)
+  double error_px = 0;              // with check: max vertex distance to the converged solution
+  double solve_ms = 0;
+};
+
+class WarpSolver {
+ public:
+  WarpSolver() = default;
+  WarpSolver(const WarpSolver&) = delete;
+  WarpSolver& operator=(const WarpSolver&) = delete;
+
+  // Checks the settings and allocates everything (stencil, work vectors,
+  // object tables). kInvalidArgument on bad settings.
+  Status open(const WarpSolverSettings& settings);
+  // The next window starts cold from the uniform scale, nothing anchored.
+  void begin_scene();
+  // Solves the current window of `frames` frames (1..window). sig[f * eyes + e]
+  // is frame f of the window, eye e, each allocated for settings.grid; the
+  // pointers are only read during the call. A failed window is not an error:
+  // it falls back to linear and says so in *report. kInvalidArgument only for
+  // bad arguments. No allocation.
+  Status solve(const GridSignificance* const* sig, int frames, WindowReport* report);
+  // Window frame f (0..frames-1), eye e, as a mesh: source = the regular grid
+  // over the source eye, output = solved vertices in the warped frame, crop =
+  // {0, 0, W', H'} for kFloating, a per-frame crop for kFixed; the linear
+  // baseline mesh on a fallback window. `mesh` should be allocated for the grid
+  // (otherwise it is allocated here, once).
+  void get_mesh(int f, int e, WarpMesh* mesh) const;
+  // Frames [0, count) are final. The next window's frame 0 is today's frame
+  // `count`; frame count-1, as emitted, becomes the anchor the next window's
+  // first frame is tied to by an Eq. 3 z-edge; the warm start is the solution
+  // shifted by `count`, new frames filled from the last known one.
+  void advance(int count);
+
+  // Telemetry of the last CG solve, in the shape of Eigen's iterative solvers.
+  Eigen::ComputationInfo info() const { return info_; }
+  int iterations() const { return last_iterations_; }
+  double error() const { return last_error_; }
+
+  // ---- For tests and benchmarks (the kernels and their plain references) ----
+  // Unknown vector length (padded layout, docs/SOLVER.md).
+  int vector_length() const { return length_; }
+  // out = A u (matrix-free stencil + object terms), not masked.
+  void apply_operator(const double* u, double* out) const;
+  // The same operator assembled as a sparse matrix term by term (allocates),
+  // with b and the constant c0 so that energy(u) = u'Au - 2b'u + c0.
+  void build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd* b, double* c0) const;
+  // Eq. 9 evaluated as u'Au - 2b'u + c0 with the fast operator.
+  double energy(const double* u) const;
+  const double* solution() const { return u_.data(); }
+  const double* rhs() const { return b_.data(); }
+  const double* free_mask() const { return free_.data(); }
+  // z = M^-1 r with the configured preconditioner, and, for the test, the
+  // product of the matrix that preconditioner inverts exactly (time-line).
+  void apply_preconditioner(const double* r, double* z);
+  void apply_time_line_matrix(const double* z, double* out) const;
+  // Index of vertex v of window frame f, eye e: x and y in the vector.
+  int x_index(int f, int e, int v) const { return pad_ + (f * eyes_ + e) * nv_ + v; }
+  int y_index(int f, int v) const { return 2 * pad_ + nx_ + f * nv_ + v; }
+  bool horizontal() const { return horizontal_; }
+  double shrink_width() const { return ws_; }
+  double shrink_height() const { return hs_; }
+
+ private:
+  void assemble(const GridSignificance* const* sig);
+  void uniform_start(int f_begin);
+  int cg(double tolerance, int budget, double* residual, bool* nan);
+  void precond_setup();
+  void time_line_setup();
+  void time_line_apply(const double* r, double* z) const;
+  void coarse_setup();
+  void coarse_solve(double* rc) const;
+  int coarse_index(int i) const;  // aggregate of node i (padded index), -1 if none
+  void apply_local(const double* u, double* out) const;
+  void apply_objects(const double* u, double* out) const;
+  void apply_masked(const double* u, double* out) const;
+  int enforce_coverage();
+  int find_folds();
+  void smooth_and_snap();
+  void place_fixed_crops(const GridSignificance* const* sig);
+  void make_fallback(const char* reason, WindowReport* report);
+  int object_slot(int32_t id);
+  int object_find(int32_t id) const;
+
+  WarpSolverSettings s_;
+  bool open_ = false;
+  // Geometry.
+  int nc_ = 0, nr_ = 0, nv_ = 0, nq_ = 0, eyes_ = 2, window_ = 0;
+  int nx_ = 0, ny_ = 0, pad_ = 0, length_ = 0;
+  bool horizontal_ = true;      // the width shrinks (else the height)
+  double scale_ = 1;            // uniform scale from the shrink frame to the output
+  double ws_ = 0, hs_ = 0;      // shrink-frame size: the critical region before the scale
+  double wsrc_ = 0, hsrc_ = 0;  // source eye
+  double cw_ = 0, ch_ = 0;      // source cell size
+  double edge_lo_ = 0, edge_hi_ = 0;  // boundary targets on the floating axis (0 and ws_ or hs_)
+
+  // Window state.
+  int frames_ = 0;  // frames of the current window
+  bool fallback_ = false;
+  bool has_anchor_ = false;
+  int known_frames_ = 0;  // frames of u_ holding a usable warm start
+  std::vector<double> anchor_x_, anchor_y_;  // eye-major x, then y, of the last emitted frame
+
+  // Stencil (padded index space): for each node the coupling to its +1 (c),
+  // +nc (r), +time and (x only) +eye neighbour; diag; linear term b; free mask.
+  std::vector<double> w_c_, w_r_, w_t_, w_e_, diag_, b_, free_, extra_;
+  std::vector<double> lambda_, lambda_target_;  // Eq. 6 weights and targets (for the reference)
+  std::vector<uint8_t> hard_;     // eliminated: hard boundary, fixed pair, clamp
+  std::vector<double> fixed_val_;  // value of eliminated nodes
+  std::vector<float> stiff_;       // per (frame, eye, quad) fold-repair multiplier
+
+  // Objects of the window (Eq. 2).
+  struct Object {
+    int32_t id;
+    double sum_x, sum_y, sum_t, count;
+    int rep_x;         // x index of the representative edge's first vertex
+    int rep_dir;       // 0: along c (+1), 1: along r (+nc)
+    double best_d2;
+    double ph, qh, pv, qv;  // T for edges along c and along r: [p -q; q p]
+  };
+  std::vector<Object> objects_;
+  int object_count_ = 0;
+  std::vector<int32_t> hash_key_, hash_slot_;
+  std::vector<uint32_t> hash_gen_;
+  uint32_t gen_ = 0;
+  std::vector<int32_t> quad_slot_;           // per (frame, eye, quad)
+  // Representative edges of this window by slot, and of the previous window.
+  std::vector<int32_t> rep_id_, rep_frame_, rep_eye_, rep_v_, rep_dir_;
+  std::vector<int32_t> prev_id_, prev_frame_, prev_eye_, prev_v_, prev_dir_;
+  int prev_count_ = 0, prev_shift_ = 0;
+  std::vector<int32_t> edge_obj_c_, edge_obj_r_;  // per x node: owner of the edge to +1 / +nc (dummy slot if none)
+  std::vector<double> edge_w_c_, edge_w_r_;  // Eq. 2 weight of that edge (Eq. 4 factor included, 0 for C)
+  double c0_ = 0;
+  mutable std::vector<double> energy_tmp_;
+  // Product scratch, per object slot (+ the dummy).
+  mutable std::vector<double> obj_scratch_;
+
+  // CG vectors.
+  std::vector<double> uniform_;  // the uniform scale, every frame of the window
+  std::vector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_;
+  // Time-line preconditioner: per node the factored 2x2 (x) or scalar (y) pivots.
+  std::vector<double> tl_a_, tl_b_, tl_c_;
+  // Two-level preconditioner: aggregates of about 4x4 vertices per frame (x:
+  // both eyes together), the Galerkin coarse operator in band storage,
+  // factored by banded Cholesky.
+  std::vector<int> agg_c_, agg_r_, node_agg_;
+  int nac_ = 0, nar_ = 0, coarse_n_ = 0, coarse_bw_ = 0;
+  std::vector<double> coarse_band_, coarse_v_, tl_t_, tl_z_;
+  // Fixed mode: per frame crop offset on the shrunk axis (shrink frame).
+  std::vector<double> crop_off_, crop_raw_;
+  double anchor_crop_ = 0;
+
+  Eigen::ComputationInfo info_ = Eigen::Success;
+  int last_iterations_ = 0;
+  double last_error_ = 0;
+};
+
+}  // namespace sr

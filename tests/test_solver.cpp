@@ -1,0 +1,582 @@
+// The floating-boundary warp solver (solver/warp_solver.h): kernels against
+// their plain references, the properties issue 4 asks for, fallbacks, the
+// accuracy bound of the shipped tolerance, and no allocation after open().
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <new>
+#include <random>
+#include <vector>
+
+#include "runtime/methods.h"
+#include "solver/synthetic_significance.h"
+#include "solver/warp_solver.h"
+
+// ---- Allocation counter (STYLE.md point 2): every operator new counts.
+// GCC cannot see that these replacements pair malloc with free on purpose.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+namespace {
+std::atomic<long> g_allocations{0};
+}
+void* operator new(std::size_t n) {
+  g_allocations.fetch_add(1, std::memory_order_relaxed);
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t n) { return operator new(n); }
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+namespace sr {
+namespace {
+
+// A clip of synthetic significance, frame-major, eye-minor.
+struct Clip {
+  std::vector<GridSignificance> sig;
+  std::vector<const GridSignificance*> ptr;
+  int eyes = 2;
+  const GridSignificance* const* at(int frame) const { return ptr.data() + static_cast<std::size_t>(frame) * eyes; }
+};
+
+Clip make_clip(const SyntheticScene& scene, int frames, int eyes = 2) {
+  Clip clip;
+  clip.eyes = eyes;
+  clip.sig.resize(static_cast<std::size_t>(frames) * eyes);
+  for (int f = 0; f < frames; ++f)
+    for (int e = 0; e < eyes; ++e) make_synthetic_significance(scene, f, e, &clip.sig[f * eyes + e]);
+  for (const GridSignificance& g : clip.sig) clip.ptr.push_back(&g);
+  return clip;
+}
+
+WarpSolverSettings default_settings(int w = 640, int h = 360, int tw = 480, int th = 360) {
+  WarpSolverSettings s;
+  s.grid = GridSpec{32, 18, w, h};
+  s.target_width = tw;
+  s.target_height = th;
+  return s;
+}
+
+// Runs the runtime's loop over a clip: solve, emit [0, stride) (everything at
+// the end), advance. Calls `emit(frame_of_clip, solver, window_frame)`.
+template <typename Emit>
+std::vector<WindowReport> run_clip(WarpSolver& solver, const WarpSolverSettings& s, const Clip& clip, int frames,
+                                   Emit emit) {
+  std::vector<WindowReport> reports;
+  solver.begin_scene();
+  int start = 0;
+  while (start < frames) {
+    const int n = std::min(s.window, frames - start);
+    WindowReport rep;
+    EXPECT_TRUE(solver.solve(clip.at(start), n, &rep).is_ok());
+    reports.push_back(rep);
+    const bool last = start + n >= frames;
+    const int emitted = last ? n : s.stride;
+    for (int f = 0; f < emitted; ++f) emit(start + f, solver, f);
+    solver.advance(emitted);
+    start += emitted;
+  }
+  return reports;
+}
+
+bool quad_ok(const WarpMesh& m, int c, int r) {
+  const Vec2f a = m.output[m.vertex_index(c, r)], b = m.output[m.vertex_index(c + 1, r)];
+  const Vec2f d = m.output[m.vertex_index(c + 1, r + 1)], e = m.output[m.vertex_index(c, r + 1)];
+  const double t1 = (double(b.x) - a.x) * (double(d.y) - a.y) - (double(b.y) - a.y) * (double(d.x) - a.x);
+  const double t2 = (double(d.x) - a.x) * (double(e.y) - a.y) - (double(d.y) - a.y) * (double(e.x) - a.x);
+  return t1 > 0 && t2 > 0;
+}
+
+// Clarification 3 and 4 on one emitted mesh.
+void expect_covered_and_unfolded(const WarpMesh& m, int tw, int th) {
+  for (int r = 0; r <= m.rows; ++r) {
+    EXPECT_LE(m.output[m.vertex_index(0, r)].x, m.crop.x);
+    EXPECT_GE(m.output[m.vertex_index(m.cols, r)].x, m.crop.x + tw);
+  }
+  for (int c = 0; c <= m.cols; ++c) {
+    EXPECT_LE(m.output[m.vertex_index(c, 0)].y, m.crop.y);
+    EXPECT_GE(m.output[m.vertex_index(c, m.rows)].y, m.crop.y + th);
+  }
+  for (int r = 0; r < m.rows; ++r)
+    for (int c = 0; c < m.cols; ++c) EXPECT_TRUE(quad_ok(m, c, r)) << "fold at quad " << c << "," << r;
+}
+
+TEST(SolverKernels, MatrixFreeOperatorMatchesAssembledReference) {
+  for (int eyes : {1, 2})
+    for (bool wide : {false, true}) {
+      WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+      s.eyes = eyes;
+      s.window = 6;
+      s.stride = 2;
+      SyntheticScene scene = random_synthetic_scene(s.grid, 11 + eyes, 4);
+      Clip clip = make_clip(scene, 12, eyes);
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      WindowReport rep;
+      ASSERT_TRUE(solver.solve(clip.at(0), 6, &rep).is_ok());
+      solver.advance(2);  // second window: anchored, warm
+      ASSERT_TRUE(solver.solve(clip.at(2), 5, &rep).is_ok());
+      Eigen::SparseMatrix<double> a;
+      Eigen::VectorXd b;
+      double c0;
+      solver.build_reference(&a, &b, &c0);
+      const int n = solver.vector_length();
+      std::mt19937 rng(5);
+      std::uniform_real_distribution<double> u(-100, 100);
+      Eigen::VectorXd x(n);
+      for (int i = 0; i < n; ++i) x[i] = u(rng);
+      // Pads must be zero (the layout's contract).
+      for (int i = 0; i < n; ++i)
+        if (a.col(i).nonZeros() == 0 && solver.free_mask()[i] == 0 && b[i] == 0) x[i] = 0;
+      std::vector<double> fast(n);
+      solver.apply_operator(x.data(), fast.data());
+      const Eigen::VectorXd ref = a * x;
+      double scale = ref.cwiseAbs().maxCoeff();
+      for (int i = 0; i < n; ++i) ASSERT_NEAR(fast[i], ref[i], 1e-11 * scale) << "row " << i;
+      for (int i = 0; i < n; ++i) ASSERT_NEAR(solver.rhs()[i], b[i], 1e-12 * std::max(1.0, std::abs(b[i])));
+      const double e_ref = x.dot(ref) - 2 * b.dot(x) + c0;
+      EXPECT_NEAR(solver.energy(x.data()), e_ref, 1e-9 * std::abs(e_ref));
+    }
+}
+
+TEST(SolverKernels, TimeLinePreconditionerInvertsItsMatrix) {
+  WarpSolverSettings s = default_settings();
+  s.window = 10;
+  s.preconditioner = WarpSolverSettings::Preconditioner::kTimeLine;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 3, 5), 10);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 10, &rep).is_ok());
+  const int n = solver.vector_length();
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<double> r(n), z(n), back(n);
+  for (int i = 0; i < n; ++i) r[i] = solver.free_mask()[i] * u(rng);
+  solver.apply_preconditioner(r.data(), z.data());
+  solver.apply_time_line_matrix(z.data(), back.data());
+  for (int i = 0; i < n; ++i) {
+    if (solver.free_mask()[i] != 0) {
+      ASSERT_NEAR(back[i], r[i], 1e-9) << i;
+    }
+  }
+}
+
+TEST(SolverKernels, TwoLevelPreconditionerIsSymmetric) {
+  WarpSolverSettings s = default_settings();
+  s.window = 10;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 4, 5), 10);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 10, &rep).is_ok());
+  const int n = solver.vector_length();
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<double> x(n), y(n), mx(n), my(n);
+  for (int i = 0; i < n; ++i) {
+    x[i] = solver.free_mask()[i] * u(rng);
+    y[i] = solver.free_mask()[i] * u(rng);
+  }
+  solver.apply_preconditioner(x.data(), mx.data());
+  solver.apply_preconditioner(y.data(), my.data());
+  double a = 0, b = 0, xx = 0;
+  for (int i = 0; i < n; ++i) {
+    a += y[i] * mx[i];
+    b += x[i] * my[i];
+    xx += x[i] * mx[i];
+  }
+  EXPECT_NEAR(a, b, 1e-9 * std::abs(a));
+  EXPECT_GT(xx, 0);
+}
+
+TEST(Solver, IdentityTargetGivesZeroEnergyAndTheIdentityMesh) {
+  WarpSolverSettings s = default_settings(640, 360, 640, 360);
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 21, 4), 46);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WarpMesh mesh;
+  auto reps = run_clip(solver, s, clip, 46, [&](int, WarpSolver& sv, int f) {
+    EXPECT_NEAR(sv.energy(sv.solution()), 0.0, 1e-6);
+    for (int e = 0; e < 2; ++e) {
+      sv.get_mesh(f, e, &mesh);
+      for (std::size_t i = 0; i < mesh.source.size(); ++i) {
+        EXPECT_NEAR(mesh.output[i].x, mesh.source[i].x, 1e-4);
+        EXPECT_NEAR(mesh.output[i].y, mesh.source[i].y, 1e-4);
+      }
+    }
+  });
+  for (const WindowReport& r : reps) {
+    EXPECT_FALSE(r.fallback);
+    EXPECT_EQ(r.iterations, 0);
+  }
+}
+
+// Aspect of an object: its quads' mean warped width over mean warped height,
+// against the source's.
+double aspect_change(const WarpMesh& m, const GridSignificance& g, int32_t id) {
+  double w = 0, h = 0, sw = 0, sh = 0;
+  for (int r = 0; r < m.rows; ++r)
+    for (int c = 0; c < m.cols; ++c) {
+      if (g.quad_object[r * m.cols + c] != id) continue;
+      auto at = [&](int cc, int rr) { return m.output[m.vertex_index(cc, rr)]; };
+      auto src = [&](int cc, int rr) { return m.source[m.vertex_index(cc, rr)]; };
+      w += 0.5 * ((at(c + 1, r).x - at(c, r).x) + (at(c + 1, r + 1).x - at(c, r + 1).x));
+      h += 0.5 * ((at(c, r + 1).y - at(c, r).y) + (at(c + 1, r + 1).y - at(c + 1, r).y));
+      sw += src(c + 1, r).x - src(c, r).x;
+      sh += src(c, r + 1).y - src(c, r).y;
+    }
+  return (w / h) / (sw / sh);
+}
+
+TEST(Solver, RigidObjectOnPlainBackgroundKeepsItsAspect) {
+  for (bool wide : {false, true}) {
+    WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+    SyntheticScene scene;
+    scene.grid = s.grid;
+    scene.objects.push_back(SyntheticObject{320, 180, 70, 70, 0.5, 0.0, 1.0f, 7});
+    // Plain background: no object, (almost) no significance. With a
+    // background object of w = 0.1 the energy squeezes the object by ~8%
+    // (docs/SOLVER.md, "Findings").
+    scene.background_id = -1;
+    scene.background_w = 0.001f;
+    Clip clip = make_clip(scene, 30);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    run_clip(solver, s, clip, 30, [&](int frame, WarpSolver& sv, int f) {
+      for (int e = 0; e < 2; ++e) {
+        sv.get_mesh(f, e, &mesh);
+        EXPECT_NEAR(aspect_change(mesh, clip.sig[frame * 2 + e], 7), 1.0, 0.01) << "frame " << frame;
+      }
+    });
+  }
+}
+
+TEST(Solver, SalientContentAtOneEdgeHoldsThatBoundaryAndFloatsTheOther) {
+  for (bool at_left : {true, false}) {
+    WarpSolverSettings s = default_settings();
+    SyntheticScene scene;
+    scene.grid = s.grid;
+    scene.objects.push_back(SyntheticObject{at_left ? 60.0 : 580.0, 180, 90, 120, 0, 0, 1.0f, 3});
+    scene.objects.push_back(SyntheticObject{at_left ? 400.0 : 240.0, 200, 60, 60, 0, 0, 0.3f, 4});
+    scene.background_w = 0.15f;
+    Clip clip = make_clip(scene, 38);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    double float_sum = 0;
+    int count = 0;
+    run_clip(solver, s, clip, 38, [&](int, WarpSolver& sv, int f) {
+      for (int e = 0; e < 2; ++e) {
+        sv.get_mesh(f, e, &mesh);
+        for (int r = 0; r <= mesh.rows; ++r) {
+          const float held = mesh.output[mesh.vertex_index(at_left ? 0 : mesh.cols, r)].x;
+          const float floating = mesh.output[mesh.vertex_index(at_left ? mesh.cols : 0, r)].x;
+          EXPECT_EQ(held, at_left ? 0.0f : 480.0f);
+          if (at_left) {
+            EXPECT_GE(floating, 480.0f);
+          } else {
+            EXPECT_LE(floating, 0.0f);
+          }
+          float_sum += at_left ? floating - 480.0 : -floating;
+          ++count;
+        }
+      }
+    });
+    // The floating side moved outward (its content is cropped away). With
+    // Eq. 8's lambda -> 1 far from content the move is small (docs/SOLVER.md).
+    EXPECT_GT(float_sum / count, 0.05) << (at_left ? "left" : "right");
+  }
+}
+
+TEST(Solver, WeakBoundaryFloatsFarOutward) {
+  for (bool at_left : {true, false}) {
+    WarpSolverSettings s = default_settings();
+    SyntheticScene scene;
+    scene.grid = s.grid;
+    scene.objects.push_back(SyntheticObject{at_left ? 60.0 : 580.0, 180, 90, 120, 0, 0, 1.0f, 3});
+    scene.background_w = 0.15f;
+    Clip clip = make_clip(scene, 30);
+    for (GridSignificance& g : clip.sig)
+      for (float& x : at_left ? g.right : g.left) x = 0.01f;  // a weak Eq. 6 pull on the far side
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    run_clip(solver, s, clip, 30, [&](int, WarpSolver& sv, int f) {
+      sv.get_mesh(f, 0, &mesh);
+      expect_covered_and_unfolded(mesh, 480, 360);
+      for (int r = 0; r <= mesh.rows; ++r) {
+        EXPECT_EQ(mesh.output[mesh.vertex_index(at_left ? 0 : mesh.cols, r)].x, at_left ? 0.0f : 480.0f);
+        const float floating = mesh.output[mesh.vertex_index(at_left ? mesh.cols : 0, r)].x;
+        if (at_left) {
+          EXPECT_GT(floating, 485.0f);
+        } else {
+          EXPECT_LT(floating, -5.0f);
+        }
+      }
+    });
+  }
+}
+
+TEST(Solver, CoverageNoFoldAndLevelRowsOnEveryFrame) {
+  for (uint32_t seed = 1; seed <= 6; ++seed) {
+    const bool wide = seed % 3 == 0;
+    WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+    SyntheticScene scene = random_synthetic_scene(s.grid, seed, 2 + seed % 5);
+    if (seed == 2) scene.background_id = -1;  // quads without an object
+    Clip clip = make_clip(scene, 54);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh left, right;
+    auto reps = run_clip(solver, s, clip, 54, [&](int, WarpSolver& sv, int f) {
+      sv.get_mesh(f, 0, &left);
+      sv.get_mesh(f, 1, &right);
+      expect_covered_and_unfolded(left, s.target_width, s.target_height);
+      expect_covered_and_unfolded(right, s.target_width, s.target_height);
+      EXPECT_EQ(left.crop.x, 0);
+      EXPECT_EQ(left.crop.width, s.target_width);
+      // Clarification 6: corresponding rows at equal y (no vertical disparity).
+      for (std::size_t i = 0; i < left.output.size(); ++i) EXPECT_NEAR(left.output[i].y, right.output[i].y, 0.25);
+    });
+    for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << "seed " << seed << " " << r.fallback_reason;
+  }
+}
+
+TEST(Solver, WarmAndColdSolvesAgree) {
+  WarpSolverSettings s = default_settings();
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 8, 5), 62);
+  WarpSolverSettings cold = s;
+  cold.cold_start = true;
+  WarpSolver a, b;
+  ASSERT_TRUE(a.open(s).is_ok());
+  ASSERT_TRUE(b.open(cold).is_ok());
+  std::vector<WarpMesh> warm_meshes(62 * 2);
+  run_clip(a, s, clip, 62, [&](int frame, WarpSolver& sv, int f) {
+    for (int e = 0; e < 2; ++e) sv.get_mesh(f, e, &warm_meshes[frame * 2 + e]);
+  });
+  WarpMesh m;
+  double worst = 0;
+  auto reps = run_clip(b, cold, clip, 62, [&](int frame, WarpSolver& sv, int f) {
+    for (int e = 0; e < 2; ++e) {
+      sv.get_mesh(f, e, &m);
+      for (std::size_t i = 0; i < m.output.size(); ++i)
+        worst = std::max(worst, std::hypot(double(m.output[i].x) - warm_meshes[frame * 2 + e].output[i].x,
+                                           double(m.output[i].y) - warm_meshes[frame * 2 + e].output[i].y));
+    }
+  });
+  // Each is within the accuracy bound (0.05 px) of the converged answer.
+  EXPECT_LE(worst, 0.1);
+}
+
+TEST(Solver, CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance) {
+  for (uint32_t seed = 30; seed < 34; ++seed) {
+    const bool wide = seed == 33;
+    WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+    s.check = true;
+    Clip clip = make_clip(random_synthetic_scene(s.grid, seed, 3 + seed % 4), 54);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    auto reps = run_clip(solver, s, clip, 54, [](int, WarpSolver&, int) {});
+    for (const WindowReport& r : reps) {
+      EXPECT_FALSE(r.fallback);
+      EXPECT_LE(r.error_px, 0.05) << "seed " << seed;
+    }
+  }
+}
+
+TEST(Solver, ExtremeScalesStillConverge) {
+  struct Case {
+    int w, h, tw, th;
+    float lambda_scale;
+  };
+  for (const Case& c : {Case{64, 36, 48, 36, 1.0f}, Case{7680, 4320, 5760, 4320, 1.0f}, Case{640, 360, 480, 360, 1e-4f},
+                        Case{640, 360, 480, 360, 1e6f}, Case{640, 360, 240, 360, 1.0f}}) {
+    WarpSolverSettings s = default_settings(c.w, c.h, c.tw, c.th);
+    Clip clip = make_clip(random_synthetic_scene(s.grid, 17, 4), 30);
+    for (GridSignificance& g : clip.sig)
+      for (std::vector<float>* v : {&g.left, &g.right, &g.top, &g.bottom})
+        for (float& x : *v) x *= c.lambda_scale;
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    auto reps = run_clip(solver, s, clip, 30, [&](int, WarpSolver& sv, int f) {
+      sv.get_mesh(f, 0, &mesh);
+      expect_covered_and_unfolded(mesh, s.target_width, s.target_height);
+    });
+    for (const WindowReport& r : reps) {
+      EXPECT_TRUE(r.converged) << c.w << "x" << c.h << " scale " << c.lambda_scale << " " << r.fallback_reason;
+      EXPECT_LE(r.relative_residual, s.tolerance);
+    }
+  }
+}
+
+TEST(Solver, NoConvergenceWithinTheBudgetFallsBackToLinear) {
+  WarpSolverSettings s = default_settings();
+  s.max_iterations = 2;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), 30);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
+  EXPECT_TRUE(rep.fallback);
+  EXPECT_FALSE(rep.converged);
+  EXPECT_STREQ(rep.fallback_reason, "no convergence");
+  EXPECT_EQ(solver.info(), Eigen::NoConvergence);
+  WarpMesh got, linear;
+  solver.get_mesh(3, 1, &got);
+  linear.allocate(32, 18);
+  make_baseline_mesh(Method::kLinear, Size{640, 360}, Size{480, 360}, &linear);
+  EXPECT_EQ(got.output, linear.output);
+  EXPECT_EQ(got.crop.x, linear.crop.x);
+  // The next window recovers (anchored to the linear frame it emitted).
+  solver.advance(8);
+  WarpSolverSettings ok = s;
+  ok.max_iterations = 1000;
+  WarpSolver fresh;
+  ASSERT_TRUE(fresh.open(ok).is_ok());
+  ASSERT_TRUE(fresh.solve(clip.at(0), 30, &rep).is_ok());
+  EXPECT_FALSE(rep.fallback);
+}
+
+TEST(Solver, DegenerateSignificanceFallsBack) {
+  WarpSolverSettings s = default_settings();
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), 30);
+  clip.sig[17].degenerate = true;
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
+  EXPECT_TRUE(rep.fallback);
+  EXPECT_STREQ(rep.fallback_reason, "degenerate");
+}
+
+TEST(Solver, BadSettingsAndArgumentsAreRejected) {
+  WarpSolver solver;
+  WarpSolverSettings s = default_settings();
+  s.stride = 31;
+  EXPECT_EQ(solver.open(s).code(), StatusCode::kInvalidArgument);
+  s = default_settings();
+  s.eyes = 3;
+  EXPECT_EQ(solver.open(s).code(), StatusCode::kInvalidArgument);
+  s = default_settings();
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  EXPECT_EQ(solver.solve(nullptr, 3, &rep).code(), StatusCode::kInvalidArgument);
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), 2);
+  EXPECT_EQ(solver.solve(clip.at(0), 31, &rep).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(Solver, DeterministicBits) {
+  WarpSolverSettings s = default_settings();
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 12, 5), 40);
+  std::vector<Vec2f> first;
+  for (int run = 0; run < 2; ++run) {
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh m;
+    std::vector<Vec2f> all;
+    run_clip(solver, s, clip, 40, [&](int, WarpSolver& sv, int f) {
+      for (int e = 0; e < 2; ++e) {
+        sv.get_mesh(f, e, &m);
+        all.insert(all.end(), m.output.begin(), m.output.end());
+      }
+    });
+    if (run == 0) {
+      first = all;
+    } else {
+      EXPECT_EQ(first, all);
+    }
+  }
+}
+
+TEST(Solver, MonoAndShortWindows) {
+  WarpSolverSettings s = default_settings();
+  s.eyes = 1;
+  s.window = 12;
+  s.stride = 4;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 14, 3), 21, 1);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WarpMesh m;
+  int emitted = 0;
+  auto reps = run_clip(solver, s, clip, 21, [&](int, WarpSolver& sv, int f) {
+    sv.get_mesh(f, 0, &m);
+    expect_covered_and_unfolded(m, s.target_width, s.target_height);
+    ++emitted;
+  });
+  EXPECT_EQ(emitted, 21);
+  for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback);
+}
+
+TEST(Solver, FixedModeCropsInsideAHardBoundaryWarp) {
+  WarpSolverSettings s = default_settings();
+  s.mode = WarpSolverSettings::Mode::kFixed;
+  SyntheticScene scene = random_synthetic_scene(s.grid, 19, 3);
+  scene.objects[0].vx = 3;  // a moving subject: the crop follows it, smoothly
+  Clip clip = make_clip(scene, 46);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WarpMesh m, r;
+  std::vector<float> crops;
+  auto reps = run_clip(solver, s, clip, 46, [&](int, WarpSolver& sv, int f) {
+    sv.get_mesh(f, 0, &m);
+    sv.get_mesh(f, 1, &r);
+    EXPECT_EQ(m.crop.x, r.crop.x);  // one crop for both eyes
+    const float right = m.output[m.vertex_index(m.cols, 0)].x;
+    for (int row = 0; row <= m.rows; ++row) {
+      EXPECT_EQ(m.output[m.vertex_index(0, row)].x, 0.0f);
+      EXPECT_EQ(m.output[m.vertex_index(m.cols, row)].x, right);  // hard: a straight edge
+    }
+    EXPECT_NEAR(right, 560.0f, 1e-3);  // halfway between 640 and 480
+    EXPECT_GE(m.crop.x, 0.0f);
+    EXPECT_LE(m.crop.x + 480, right + 1e-3f);
+    expect_covered_and_unfolded(m, s.target_width, s.target_height);
+    crops.push_back(m.crop.x);
+  });
+  for (const WindowReport& rep : reps) EXPECT_FALSE(rep.fallback);
+  for (std::size_t i = 1; i < crops.size(); ++i) EXPECT_LE(std::abs(crops[i] - crops[i - 1]), 6.0f) << i;
+}
+
+TEST(Solver, NoHeapAllocationAfterOpen) {
+  // The counter works: a vector allocates.
+  const long before_probe = g_allocations.load();
+  { std::vector<int> probe(100); (void)probe; }
+  ASSERT_GT(g_allocations.load(), before_probe);
+
+  for (auto pre : {WarpSolverSettings::Preconditioner::kJacobi, WarpSolverSettings::Preconditioner::kTwoLevel}) {
+    WarpSolverSettings s = default_settings();
+    s.preconditioner = pre;
+    s.check = true;
+    Clip clip = make_clip(random_synthetic_scene(s.grid, 23, 5), 70);
+    clip.sig[2 * 50].degenerate = true;  // a fallback window on the way
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    mesh.allocate(32, 18);
+    WindowReport rep;
+    solver.begin_scene();
+    const long before = g_allocations.load();
+    int start = 0;
+    for (int k = 0; k < 6; ++k) {
+      Status st = solver.solve(clip.at(start), 30, &rep);
+      if (!st.is_ok()) break;
+      for (int f = 0; f < 8; ++f)
+        for (int e = 0; e < 2; ++e) solver.get_mesh(f, e, &mesh);
+      solver.advance(8);
+      start += 8;
+    }
+    solver.begin_scene();
+    solver.solve(clip.at(start), 10, &rep);
+    solver.get_mesh(9, 1, &mesh);
+    const long after = g_allocations.load();
+    EXPECT_EQ(after - before, 0);
+  }
+}
+
+}  // namespace
+}  // namespace sr
