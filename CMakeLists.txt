@@ -24,7 +24,10 @@ option(SR_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 # (contraction would make results depend on the compiler's choices).
 add_compile_options(-Wall -Wextra -Werror -ffp-contract=off)
 if(SR_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  # -Wno-mismatched-new-delete: GCC 12 flags the tests' replaced operator new
+  # (allocation counting) as mismatched under the sanitizers, wrongly.
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
+                      -Wno-mismatched-new-delete)
   add_link_options(-fsanitize=address,undefined)
 endif()
 

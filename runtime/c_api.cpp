@@ -145,10 +145,7 @@ int sr_receive_frame(sr_context* ctx, sr_picture* out) {
   return SR_OK;
 }
 
-int sr_flush(sr_context* ctx) {
-  ctx->retargeter.flush();
-  return SR_OK;
-}
+int sr_flush(sr_context* ctx) { return fail(ctx, ctx->retargeter.flush()); }
 
 void sr_reset(sr_context* ctx) { ctx->retargeter.reset(); }
 

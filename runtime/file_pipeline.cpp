@@ -13,6 +13,7 @@ extern "C" {
 #include "io/video_writer.h"
 #include "platform/alloc_counter.h"
 #include "platform/process_stats.h"
+#include "runtime/decode_stage.h"
 #include "runtime/frame_hash.h"
 #include "runtime/retargeter.h"
 #include "runtime/warp_export.h"
@@ -102,7 +103,8 @@ Status run_file_pipeline(const CommandLine& cl) {
   Size target = cl.size;
   if (cl.aspect_w > 0) SR_RETURN_IF_ERROR(target_size_from_aspect(source_eye.display, cl.aspect_w, cl.aspect_h, &target));
   const std::optional<Method> method = parse_method(cl.method);
-  if (!method) return invalid_argument("unknown --method '" + cl.method + "' (linear, crop, letterbox)");
+  if (!method)
+    return invalid_argument("unknown --method '" + cl.method + "' (floating, fixed, linear, crop, letterbox)");
 
   RetargetSettings settings;
   settings.eyes = two_files || layout != StereoLayout::kMono ? 2 : 1;
@@ -111,6 +113,12 @@ Status run_file_pipeline(const CommandLine& cl) {
   settings.method = *method;
   settings.out_layout = cl.out_layout;
   settings.same_layout = two_files ? StereoLayout::kSbs : layout;
+  settings.frame_rate = info.frame_rate.to_double();
+  settings.solver_cold = cl.solver_cold;
+  settings.solver_check = cl.solver_check;
+  settings.protect = cl.protect;
+  settings.debug_dir = cl.debug_dir;
+  settings.debug_every = cl.debug_every;
   Retargeter retargeter;
   SR_RETURN_IF_ERROR(retargeter.open(settings));
   const OutputGeometry& geometry = retargeter.output_geometry();
@@ -145,8 +153,16 @@ Status run_file_pipeline(const CommandLine& cl) {
     ~PacketFree() { av_packet_free(p); }
   } packet_free{&audio_packet};
 
-  Image420 packed_input;
-  if (!two_files && layout != StereoLayout::kMono) packed_input.allocate(info.size.width, info.size.height);
+  // With two threads or more, decoding runs on a thread of its own.
+  DecodeStage decode;
+  SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
+  const double pool_mib = static_cast<double>(retargeter.pool_bytes() + decode.pool_bytes()) / (1024.0 * 1024.0);
+  if (cl.max_memory_mib > 0 && pool_mib > cl.max_memory_mib) {
+    char text[160];
+    std::snprintf(text, sizeof(text), "the frame pools need %.1f MiB, over --max-memory %d MiB", pool_mib,
+                  cl.max_memory_mib);
+    return Status(StatusCode::kNoMemory, text);
+  }
 
   StageClock clock;
   Progress progress(!cl.quiet && platform::is_terminal(2), info.frame_count);
@@ -154,7 +170,7 @@ Status run_file_pipeline(const CommandLine& cl) {
   bool input_done = false;
   auto copy_audio = [&]() -> Status {
     for (;;) {
-      const Status s = readers[0].next_audio_packet(audio_packet);
+      const Status s = decode.next_audio_packet(audio_packet);
       if (s.is_again()) return Status::ok();
       SR_RETURN_IF_ERROR(s);
       SR_RETURN_IF_ERROR(writer.write_audio_packet(audio_packet));
@@ -175,7 +191,7 @@ Status run_file_pipeline(const CommandLine& cl) {
       if (frames_out == kWarmupFrames) platform::alloc_counter_arm();
       if (recorder.is_open() || verifier.is_open()) {
         platform::ProjectScope scope;
-        for (int e = 0; e < geometry.eyes; ++e) {
+        for (int e = 0; e < (geometry.anaglyph ? 1 : geometry.eyes); ++e) {
           EyeHash h = hash_eye(*frame, eye_rect(geometry.packing, geometry.packed, e));
           h.frame = frames_out;
           h.eye = geometry.eye_source[e];
@@ -206,21 +222,19 @@ Status run_file_pipeline(const CommandLine& cl) {
     }
     SR_RETURN_IF_ERROR(s);
     const double t0 = platform::monotonic_seconds();
-    int64_t pts = 0, pts_right = 0;
-    if (two_files) {
-      s = readers[0].read_video(*left, &pts);
-      if (s.is_ok()) {
-        s = readers[1].read_video(*right, &pts_right);
-        if (s.is_eof()) warn("the right input ended before the left one; stopping there");
+    const DecodeStage::Frame* decoded = nullptr;
+    s = decode.next(&decoded);
+    int64_t pts = 0;
+    if (s.is_ok()) {
+      platform::ProjectScope scope;
+      pts = decoded->pts;
+      if (two_files) {
+        copy_rect(decoded->image[0], ImageRect{0, 0, info.size.width, info.size.height}, *left);
+        copy_rect(decoded->image[1], ImageRect{0, 0, info.size.width, info.size.height}, *right);
+      } else {
+        unpack_eyes(decoded->image[0], layout, *left, layout == StereoLayout::kMono ? *left : *right);
       }
-    } else if (layout == StereoLayout::kMono) {
-      s = readers[0].read_video(*left, &pts);
-    } else {
-      s = readers[0].read_video(packed_input, &pts);
-      if (s.is_ok()) {
-        platform::ProjectScope scope;
-        unpack_eyes(packed_input, layout, *left, *right);
-      }
+      decode.release();
     }
     clock.decode += platform::monotonic_seconds() - t0;
     if (s.is_eof()) {
@@ -231,7 +245,7 @@ Status run_file_pipeline(const CommandLine& cl) {
     SR_RETURN_IF_ERROR(retargeter.commit_input(pts));
     SR_RETURN_IF_ERROR(drain_output());
   }
-  retargeter.flush();
+  SR_RETURN_IF_ERROR(retargeter.flush());
   SR_RETURN_IF_ERROR(drain_output());
   // Steady state ends with the input; flushing the encoders may allocate.
   const int64_t steady_state_allocations = platform::alloc_counter_count();
@@ -239,14 +253,11 @@ Status run_file_pipeline(const CommandLine& cl) {
   if (verifier.is_open()) SR_RETURN_IF_ERROR(verifier.finish());
   SR_RETURN_IF_ERROR(recorder.close());
   if (frames_out == 0) return invalid_argument("'" + cl.inputs[0] + "' holds no video frame that decodes");
-  // The audio after the last video frame; drain_audio() says kAgain each
-  // time its ring fills, so empty the ring and ask again.
-  for (;;) {
-    const Status s = readers[0].drain_audio();
-    SR_RETURN_IF_ERROR(copy_audio());
-    if (s.is_ok()) break;
-    if (!s.is_again()) return s;
-  }
+  // The audio after the last video frame.
+  while (!decode.audio_complete()) SR_RETURN_IF_ERROR(copy_audio());
+  SR_RETURN_IF_ERROR(copy_audio());
+  decode.stop();
+  if (decode.right_ended_first()) warn("the right input ended before the left one; stopped there");
   {
     const double t0 = platform::monotonic_seconds();
     SR_RETURN_IF_ERROR(writer.close());
@@ -266,10 +277,12 @@ Status run_file_pipeline(const CommandLine& cl) {
     stats["wall_s"] = wall;
     stats["fps"] = wall > 0 ? frames_out / wall : 0.0;
     stats["stage_ms_per_frame"] = {{"decode", clock.decode * per_frame},
+                                   {"analysis", rs.analysis_seconds * per_frame},
                                    {"solve", rs.solve_seconds * per_frame},
                                    {"render", rs.render_seconds * per_frame},
                                    {"output", clock.output * per_frame}};
     stats["peak_rss_mib"] = platform::peak_rss_mib();
+    stats["pool_mib"] = pool_mib;
     stats["method"] = cl.method;
     stats["latency_frames"] = retargeter.latency_frames();
     stats["input"] = {{"size", {info.size.width, info.size.height}},
@@ -279,10 +292,25 @@ Status run_file_pipeline(const CommandLine& cl) {
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},
                        {"eye_size", {geometry.eye.display.width, geometry.eye.display.height}},
-                       {"layout", cl.out_layout == OutLayout::kLeft || cl.out_layout == OutLayout::kRight
-                                      ? out_layout_name(cl.out_layout)
-                                      : stereo_layout_name(geometry.packing)}};
+                       {"layout", geometry.anaglyph ? out_layout_name(cl.out_layout)
+                                  : geometry.packing != StereoLayout::kMono ? stereo_layout_name(geometry.packing)
+                                  : geometry.eye_source[0] == 0           ? "left"
+                                                                          : "right"}};
     stats["render"] = {{"uncovered_pixels", rs.uncovered_pixels}};
+    stats["scene_cuts"] = rs.scene_cuts;
+    if (is_warp_method(*method)) {
+      const double windows = static_cast<double>(std::max<int64_t>(1, rs.windows));
+      stats["analysis"] = {{"regions_per_frame", static_cast<double>(rs.regions_total) / frames_out},
+                           {"fallback_windows", rs.degenerate_windows}};
+      stats["solver"] = {{"windows", rs.windows},
+                         {"iterations_mean", rs.iterations_total / windows},
+                         {"iterations_max", rs.iterations_max},
+                         {"residual_max", rs.residual_max},
+                         {"fallback_windows", rs.fallback_windows},
+                         {"fold_repairs", rs.fold_repairs},
+                         {"coverage_repairs", rs.coverage_repairs}};
+      if (cl.solver_check) stats["solver"]["error_px_max"] = rs.error_px_max;
+    }
     // Counted from frame kWarmupFrames to the end of the input (platform/alloc_counter.h).
     stats["steady_state_allocations"] = steady_state_allocations;
     stats["allocation_counting"] = platform::alloc_counter_counts_malloc() ? "operator new and malloc"

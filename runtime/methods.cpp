@@ -10,6 +10,8 @@ std::optional<Method> parse_method(std::string_view name) {
   if (name == "linear") return Method::kLinear;
   if (name == "crop") return Method::kCrop;
   if (name == "letterbox") return Method::kLetterbox;
+  if (name == "floating") return Method::kFloating;
+  if (name == "fixed") return Method::kFixed;
   return std::nullopt;
 }
 
@@ -18,6 +20,8 @@ const char* method_name(Method method) {
     case Method::kLinear: return "linear";
     case Method::kCrop: return "crop";
     case Method::kLetterbox: return "letterbox";
+    case Method::kFloating: return "floating";
+    case Method::kFixed: return "fixed";
   }
   return "linear";
 }

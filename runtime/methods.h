@@ -16,11 +16,15 @@ enum class Method {
   kLinear,     // non-uniform rescale of the whole eye to the target size
   kCrop,       // uniform scale to fill the target, centred, the rest cut off
   kLetterbox,  // uniform scale to fit inside the target, black bars
-  // Open for the warping methods still to come: kFloating (the paper's
-  // floating boundaries), kFixed, kNonlinear, kWidezoom.
+  kFloating,   // the paper: volumetric warp with floating boundaries (solver/)
+  kFixed,      // the foil: hard-boundary warp, then a significance-placed crop
+  // Open for kNonlinear and kWidezoom (the evaluation issue).
 };
 
-// "linear", "crop", "letterbox".
+// True for the methods that need the significance stage and the solver.
+inline bool is_warp_method(Method m) { return m == Method::kFloating || m == Method::kFixed; }
+
+// "linear", "crop", "letterbox", "floating", "fixed".
 std::optional<Method> parse_method(std::string_view name);
 const char* method_name(Method method);
 

@@ -14,6 +14,8 @@ std::optional<OutLayout> parse_out_layout(const std::string& name) {
   if (name == "tab-half") return OutLayout::kTabHalf;
   if (name == "left") return OutLayout::kLeft;
   if (name == "right") return OutLayout::kRight;
+  if (name == "anaglyph") return OutLayout::kAnaglyph;
+  if (name == "anaglyph-dubois") return OutLayout::kAnaglyphDubois;
   return std::nullopt;
 }
 
@@ -26,6 +28,8 @@ const char* out_layout_name(OutLayout layout) {
     case OutLayout::kTabHalf: return "tab-half";
     case OutLayout::kLeft: return "left";
     case OutLayout::kRight: return "right";
+    case OutLayout::kAnaglyph: return "anaglyph";
+    case OutLayout::kAnaglyphDubois: return "anaglyph-dubois";
   }
   return "same";
 }
@@ -93,10 +97,12 @@ bool parse_size(const std::string& text, Size* size) {
 
 const char* usage_text() {
   return "usage: stereoretarget -i IN [-i IN_RIGHT] [--in-layout auto|sbs|sbs-half|tab|tab-half|mono]\n"
-         "                      (--aspect W:H | --size WxH) [--method linear|crop|letterbox]\n"
-         "                      [--out-layout same|sbs|sbs-half|tab|tab-half|left|right]\n"
+         "                      (--aspect W:H | --size WxH) [--method floating|fixed|linear|crop|letterbox]\n"
+         "                      [--out-layout same|sbs|sbs-half|tab|tab-half|left|right|anaglyph|anaglyph-dubois]\n"
          "                      -o OUT [--threads N] [--crf N] [--stats-json FILE] [--export-warp FILE]\n"
          "                      [--record FILE] [--verify FILE] [--quiet]\n"
+         "                      [--protect T0-T1:X,Y,W,H]... [--debug-dir DIR [--debug-every N]]\n"
+         "                      [--solver-cold] [--solver-check] [--max-memory MiB]\n"
          "  IN, OUT: a file, or - for standard input / yuv4mpeg on standard output.\n"
          "  --aspect and --size are per eye, in display geometry.\n";
 }
@@ -144,7 +150,7 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
     } else if (arg == "--out-layout") {
       SR_RETURN_IF_ERROR(value(&v));
       const auto l = parse_out_layout(v);
-      if (!l) return invalid_argument("unknown --out-layout '" + v + "' (same, sbs, sbs-half, tab, tab-half, left, right)");
+      if (!l) return invalid_argument("unknown --out-layout '" + v + "' (same, sbs, sbs-half, tab, tab-half, left, right, anaglyph, anaglyph-dubois)");
       cl.out_layout = *l;
     } else if (arg == "-o") {
       SR_RETURN_IF_ERROR(value(&cl.output));
@@ -165,6 +171,25 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       SR_RETURN_IF_ERROR(value(&cl.record));
     } else if (arg == "--verify") {
       SR_RETURN_IF_ERROR(value(&cl.verify));
+    } else if (arg == "--max-memory") {
+      SR_RETURN_IF_ERROR(value(&v));
+      if (!parse_positive_int(v, &cl.max_memory_mib))
+        return invalid_argument("--max-memory needs a positive number of MiB, not '" + v + "'");
+    } else if (arg == "--solver-cold") {
+      cl.solver_cold = true;
+    } else if (arg == "--solver-check") {
+      cl.solver_check = true;
+    } else if (arg == "--protect") {
+      SR_RETURN_IF_ERROR(value(&v));
+      ProtectRegion region;
+      SR_RETURN_IF_ERROR(parse_protect(v, &region));
+      cl.protect.push_back(region);
+    } else if (arg == "--debug-dir") {
+      SR_RETURN_IF_ERROR(value(&cl.debug_dir));
+    } else if (arg == "--debug-every") {
+      SR_RETURN_IF_ERROR(value(&v));
+      if (!parse_positive_int(v, &cl.debug_every))
+        return invalid_argument("--debug-every needs a positive whole number, not '" + v + "'");
     } else if (arg == "--quiet" || arg == "-q") {
       cl.quiet = true;
     } else {

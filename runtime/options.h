@@ -6,11 +6,13 @@
 #include <vector>
 
 #include "io/stereo_layout.h"
+#include "runtime/analysis/significance.h"
 #include "runtime/status.h"
 
 namespace sr {
 
-enum class OutLayout { kSame, kSbs, kSbsHalf, kTab, kTabHalf, kLeft, kRight };
+// kAnaglyph*: both eyes in one red-cyan picture for ordinary screens.
+enum class OutLayout { kSame, kSbs, kSbsHalf, kTab, kTabHalf, kLeft, kRight, kAnaglyph, kAnaglyphDubois };
 std::optional<OutLayout> parse_out_layout(const std::string& name);
 const char* out_layout_name(OutLayout layout);
 
@@ -20,7 +22,7 @@ struct CommandLine {
   // Exactly one of aspect / size is set.
   int aspect_w = 0, aspect_h = 0;
   Size size;                                 // per-eye display size
-  std::string method = "linear";
+  std::string method = "linear";  // becomes "floating" once the warp is the default
   OutLayout out_layout = OutLayout::kSame;
   std::string output;
   int threads = 1;
@@ -31,6 +33,13 @@ struct CommandLine {
   std::string verify;   // --verify FILE: check against such a file
   bool quiet = false;
   bool help = false;
+  // Warp methods.
+  bool solver_cold = false;   // --solver-cold: every window starts cold
+  bool solver_check = false;  // --solver-check: also solve to convergence, report error_px_max
+  std::vector<ProtectRegion> protect;  // --protect T0-T1:X,Y,W,H (repeatable)
+  std::string debug_dir;      // --debug-dir DIR
+  int debug_every = 30;       // --debug-every N
+  int max_memory_mib = 0;     // --max-memory MiB: refuse at open when the pools need more (0: no limit)
 };
 
 // Parses argv[1..argc). On error the Status message is the text that

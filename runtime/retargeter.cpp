@@ -1,5 +1,8 @@
 #include "runtime/retargeter.h"
 
+#include <algorithm>
+#include <filesystem>
+
 #include "platform/process_stats.h"
 
 namespace sr {
@@ -31,6 +34,13 @@ Status resolve_output_geometry(const RetargetSettings& s, OutputGeometry* out) {
     case OutLayout::kSbsHalf: g.packing = StereoLayout::kSbsHalf; g.eyes = 2; break;
     case OutLayout::kTab: g.packing = StereoLayout::kTab; g.eyes = 2; break;
     case OutLayout::kTabHalf: g.packing = StereoLayout::kTabHalf; g.eyes = 2; break;
+    case OutLayout::kAnaglyph:
+    case OutLayout::kAnaglyphDubois:
+      g.packing = StereoLayout::kMono;
+      g.eyes = 2;
+      g.anaglyph = true;
+      g.anaglyph_kind = layout == OutLayout::kAnaglyph ? AnaglyphKind::kColour : AnaglyphKind::kDubois;
+      break;
     case OutLayout::kSame: break;
   }
   if (s.eyes == 1 && (g.eyes == 2 || g.eye_source[0] == 1))
@@ -45,38 +55,112 @@ Status resolve_output_geometry(const RetargetSettings& s, OutputGeometry* out) {
   return Status::ok();
 }
 
+Retargeter::Retargeter() = default;
+Retargeter::~Retargeter() = default;
+
 Status Retargeter::open(const RetargetSettings& settings) {
   settings_ = settings;
   SR_RETURN_IF_ERROR(resolve_output_geometry(settings, &geometry_));
   int cols = settings.grid_cols, rows = settings.grid_rows;
   if (cols <= 0 || rows <= 0) default_grid(settings.source_eye.display, &cols, &rows);
-  // The baselines need no lookahead: one slot in use and one being filled.
+  const bool warp = is_warp_method(settings.method);
+  GridSpec grid;
+  grid.cols = cols;
+  grid.rows = rows;
+  grid.source_width = settings.source_eye.display.width;
+  grid.source_height = settings.source_eye.display.height;
+
+  if (warp) {
+    if (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window)
+      return invalid_argument("the solver window needs 2 <= W and 1 <= S <= W, got W = " +
+                              std::to_string(settings.window) + ", S = " + std::to_string(settings.stride));
+    AnalysisSettings as;
+    as.grid = grid;
+    as.eyes = settings.eyes;
+    as.stored_width = settings.source_eye.stored.width;
+    as.stored_height = settings.source_eye.stored.height;
+    as.target_width = settings.target_eye_display.width;
+    as.target_height = settings.target_eye_display.height;
+    as.analysis_long_side = settings.analysis_long_side;
+    as.protect = settings.protect;
+    as.frame_rate = settings.frame_rate;
+    analyzer_ = std::make_unique<SignificanceAnalyzer>();
+    SR_RETURN_IF_ERROR(analyzer_->open(as));
+
+    WarpSolverSettings ws;
+    ws.grid = grid;
+    ws.target_width = settings.target_eye_display.width;
+    ws.target_height = settings.target_eye_display.height;
+    ws.eyes = settings.eyes;
+    ws.window = settings.window;
+    ws.stride = settings.stride;
+    ws.mode = settings.method == Method::kFixed ? WarpSolverSettings::Mode::kFixed
+                                                : WarpSolverSettings::Mode::kFloating;
+    ws.cold_start = settings.solver_cold;
+    ws.check = settings.solver_check;
+    solver_ = std::make_unique<WarpSolver>();
+    SR_RETURN_IF_ERROR(solver_->open(ws));
+    window_significance_.assign(static_cast<std::size_t>(settings.window) * settings.eyes, nullptr);
+    if (!settings.debug_dir.empty()) {
+      std::error_code ec;
+      std::filesystem::create_directories(settings.debug_dir, ec);
+      if (ec) return io_error("cannot create the debug folder '" + settings.debug_dir + "': " + ec.message());
+    }
+  } else {
+    analyzer_.reset();
+    solver_.reset();
+  }
+
+  // Baselines hold one frame while the next is filled; the warps hold a
+  // window and one more.
   ring_.clear();
-  ring_.resize(2);
+  ring_.resize(warp ? settings.window + 1 : 2);
   for (Slot& slot : ring_)
-    for (int e = 0; e < settings.eyes; ++e)
+    for (int e = 0; e < settings.eyes; ++e) {
       slot.eye[e].allocate(settings.source_eye.stored.width, settings.source_eye.stored.height);
+      if (warp) {
+        slot.significance[e].allocate(grid);
+        slot.mesh[e].allocate(cols, rows);
+      }
+    }
+  for (int e = 0; e < 2; ++e) baseline_meshes_[e].allocate(cols, rows);
   for (int e = 0; e < geometry_.eyes; ++e) {
-    meshes_[e].allocate(cols, rows);
     out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
+    SR_RETURN_IF_ERROR(renderers_[e].open(settings.source_eye.stored, geometry_.eye.stored));
   }
   packed_.allocate(geometry_.packed.width, geometry_.packed.height);
+  for (int e = 0; e < 2; ++e) last_meshes_[e] = &baseline_meshes_[0];
   reset();
   stats_ = RetargetStats{};
   return Status::ok();
 }
 
+std::size_t Retargeter::pool_bytes() const {
+  std::size_t bytes = packed_.storage_bytes();
+  for (const Slot& slot : ring_)
+    for (const Image420& eye : slot.eye) bytes += eye.storage_bytes();
+  for (const Image420& eye : out_eye_) bytes += eye.storage_bytes();
+  return bytes;
+}
+
 void Retargeter::reset() {
   ring_head_ = 0;
   ring_count_ = 0;
+  ready_ = 0;
+  unsolved_ = 0;
   slot_open_ = false;
   flushing_ = false;
+  for (Slot& slot : ring_) slot.ready = false;
+  cuts_.reset();
+  if (analyzer_) analyzer_->begin_scene();
+  if (solver_) solver_->begin_scene();
 }
 
 Status Retargeter::input_slot(Image420** left, Image420** right) {
   if (ring_.empty()) return internal_error("retargeter used before open()");
+  if (flushing_) return invalid_argument("input after flush(): reset() first");
   if (ring_count_ == static_cast<int>(ring_.size())) return Status::again();
-  Slot& slot = ring_[(ring_head_ + ring_count_) % ring_.size()];
+  Slot& slot = slot_at(ring_count_);
   *left = &slot.eye[0];
   *right = settings_.eyes == 2 ? &slot.eye[1] : nullptr;
   slot_open_ = true;
@@ -85,37 +169,122 @@ Status Retargeter::input_slot(Image420** left, Image420** right) {
 
 Status Retargeter::commit_input(int64_t pts) {
   if (!slot_open_) return internal_error("commit_input() without input_slot()");
-  ring_[(ring_head_ + ring_count_) % ring_.size()].pts = pts;
-  ++ring_count_;
   slot_open_ = false;
+  Slot& slot = slot_at(ring_count_);
+  slot.pts = pts;
+  slot.ready = false;
   ++stats_.frames_in;
+  const int64_t index = frame_index_++;
+
+  if (!is_warp_method(settings_.method)) {
+    ++ring_count_;
+    slot.ready = true;
+    ++ready_;
+    return Status::ok();
+  }
+
+  const double t0 = platform::monotonic_seconds();
+  if (cuts_.push(slot.eye[0])) {
+    // Clarification 7: a cut ends the scene; what is held is its last window.
+    ++stats_.scene_cuts;
+    if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
+    analyzer_->begin_scene();
+    solver_->begin_scene();
+  }
+  AnalysisFrameStats analysis;
+  SR_RETURN_IF_ERROR(analyzer_->analyze(slot.eye[0], settings_.eyes == 2 ? &slot.eye[1] : nullptr, index,
+                                        &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
+                                        &analysis));
+  stats_.regions_total += analysis.regions;
+  if (!settings_.debug_dir.empty() && settings_.debug_every > 0 && index % settings_.debug_every == 0)
+    SR_RETURN_IF_ERROR(analyzer_->write_debug_images(settings_.debug_dir, index));
+  const double t1 = platform::monotonic_seconds();
+  stats_.analysis_seconds += t1 - t0;
+
+  ++ring_count_;
+  ++unsolved_;
+  if (unsolved_ == settings_.window) SR_RETURN_IF_ERROR(solve_window(false));
+  return Status::ok();
+}
+
+Status Retargeter::solve_window(bool final_window) {
+  const double t0 = platform::monotonic_seconds();
+  const int frames = unsolved_;
+  const int eyes = settings_.eyes;
+  for (int f = 0; f < frames; ++f)
+    for (int e = 0; e < eyes; ++e) window_significance_[f * eyes + e] = &slot_at(ready_ + f).significance[e];
+  WindowReport report;
+  SR_RETURN_IF_ERROR(solver_->solve(window_significance_.data(), frames, &report));
+  ++stats_.windows;
+  if (report.fallback) ++stats_.fallback_windows;
+  if (report.fallback && std::string_view(report.fallback_reason) == "degenerate") ++stats_.degenerate_windows;
+  stats_.iterations_total += report.iterations;
+  stats_.iterations_max = std::max<int64_t>(stats_.iterations_max, report.iterations);
+  stats_.residual_max = std::max(stats_.residual_max, report.relative_residual);
+  stats_.error_px_max = std::max(stats_.error_px_max, report.error_px);
+  stats_.fold_repairs += report.fold_repairs;
+  stats_.coverage_repairs += report.coverage_repairs;
+
+  const int emit = final_window ? frames : std::min(settings_.stride, frames);
+  for (int f = 0; f < emit; ++f) {
+    Slot& slot = slot_at(ready_ + f);
+    for (int e = 0; e < eyes; ++e) solver_->get_mesh(f, e, &slot.mesh[e]);
+    slot.ready = true;
+  }
+  ready_ += emit;
+  unsolved_ -= emit;
+  if (final_window) solver_->begin_scene();
+  else solver_->advance(emit);
+  stats_.solve_seconds += platform::monotonic_seconds() - t0;
+  return Status::ok();
+}
+
+Status Retargeter::flush() {
+  if (flushing_) return Status::ok();
+  flushing_ = true;
+  if (is_warp_method(settings_.method) && unsolved_ > 0) return solve_window(true);
   return Status::ok();
 }
 
 Status Retargeter::pull(const Image420** frame, int64_t* pts) {
-  if (ring_count_ == 0) return flushing_ ? Status::eof() : Status::again();
+  if (ready_ == 0) return flushing_ && ring_count_ == 0 ? Status::eof() : Status::again();
   Slot& slot = ring_[ring_head_];
 
   const double t0 = platform::monotonic_seconds();
-  for (int e = 0; e < geometry_.eyes; ++e)
-    make_baseline_mesh(settings_.method, settings_.source_eye.display, geometry_.eye.display, &meshes_[e]);
+  const bool warp = is_warp_method(settings_.method);
+  for (int e = 0; e < geometry_.eyes; ++e) {
+    const int source = geometry_.eye_source[e];
+    if (warp) {
+      last_meshes_[e] = &slot.mesh[source];
+    } else {
+      make_baseline_mesh(settings_.method, settings_.source_eye.display, geometry_.eye.display, &baseline_meshes_[e]);
+      last_meshes_[e] = &baseline_meshes_[e];
+    }
+  }
   const double t1 = platform::monotonic_seconds();
   for (int e = 0; e < geometry_.eyes; ++e) {
     RenderStats render_stats;
     out_eye_[e].fill();
-    render_mesh_reference(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display, meshes_[e],
-                          out_eye_[e], &render_stats);
+    SR_RETURN_IF_ERROR(renderers_[e].render(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display,
+                                            *last_meshes_[e], out_eye_[e], &render_stats));
     stats_.uncovered_pixels += render_stats.uncovered_pixels;
   }
-  pack_eyes(out_eye_[0], out_eye_[geometry_.eyes - 1], geometry_.packing, packed_);
+  if (geometry_.anaglyph) {
+    // BT.709: the matrix of HD sources; the mix is a display convenience.
+    SR_RETURN_IF_ERROR(make_anaglyph(out_eye_[0], out_eye_[1], geometry_.anaglyph_kind, YuvMatrix::kBt709, packed_));
+  } else {
+    pack_eyes(out_eye_[0], out_eye_[geometry_.eyes - 1], geometry_.packing, packed_);
+  }
   const double t2 = platform::monotonic_seconds();
   stats_.solve_seconds += t1 - t0;
   stats_.render_seconds += t2 - t1;
 
   *frame = &packed_;
   *pts = slot.pts;
+  slot.ready = false;
   ring_head_ = (ring_head_ + 1) % static_cast<int>(ring_.size());
   --ring_count_;
+  --ready_;
   ++stats_.frames_out;
   return Status::ok();
 }

@@ -9,20 +9,36 @@
 //         while (r.pull(&frame, &pts).is_ok()) show(frame);
 //   r.flush(); drain pull() until kEof.
 //
-// Memory: every buffer (the input ring, meshes, output eyes and the packed
-// output) is allocated in open(); push/pull never allocate.
+// Baseline methods (linear, crop, letterbox) emit a frame as soon as it is
+// committed. The warp methods (floating, fixed) analyse each frame when it is
+// committed (significance stage), detect scene cuts, and solve a window of W
+// frames once W are held (ALGORITHM.md, clarification 7): the first S frames
+// of the window are then final and can be pulled, the solver slides by S.
+// A scene cut, or flush(), solves what is held as the scene's last window.
+// So a frame waits at most W - 1 commits: latency_frames().
+//
+// Memory: every buffer (the input ring of W + 1 frame pairs, their
+// significance and meshes, the output eyes and the packed output) is
+// allocated in open(); commit and pull never allocate (tests/test_alloc.cpp).
 // Thread safety: one thread at a time.
 #include <array>
 #include <cstdint>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include "io/stereo_layout.h"
+#include "runtime/analysis/significance.h"
+#include "runtime/anaglyph.h"
 #include "runtime/image.h"
 #include "runtime/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/options.h"
 #include "runtime/render.h"
+#include "runtime/scene_cut.h"
 #include "runtime/status.h"
+#include "solver/grid_significance.h"
+#include "solver/warp_solver.h"
 
 namespace sr {
 
@@ -34,12 +50,23 @@ struct RetargetSettings {
   OutLayout out_layout = OutLayout::kSame;
   StereoLayout same_layout = StereoLayout::kSbs;  // what kSame resolves to
   int grid_cols = 0, grid_rows = 0;               // 0: default_grid()
+  double frame_rate = 30;                         // frames per second (--protect times)
+  // Warp methods only.
+  int window = 30, stride = 8;                    // W and S
+  bool solver_cold = false;                       // --solver-cold
+  bool solver_check = false;                      // --solver-check
+  int analysis_long_side = 320;
+  std::vector<ProtectRegion> protect;
+  std::string debug_dir;                          // --debug-dir (empty: none)
+  int debug_every = 30;                           // --debug-every
 };
 
 // What an output frame looks like, resolved from the settings.
 struct OutputGeometry {
-  StereoLayout packing = StereoLayout::kMono;  // kMono for one-eye outputs
-  int eyes = 1;
+  StereoLayout packing = StereoLayout::kMono;  // kMono for one-eye and anaglyph outputs
+  int eyes = 1;                                // eyes rendered (2 for anaglyph)
+  bool anaglyph = false;                       // the two eyes mixed into one picture
+  AnaglyphKind anaglyph_kind = AnaglyphKind::kColour;
   std::array<int, 2> eye_source = {0, 1};      // which source eye feeds output eye i
   EyeGeometry eye;                             // stored and display size of an output eye
   Size packed;                                 // the frame handed out
@@ -53,17 +80,30 @@ Status resolve_output_geometry(const RetargetSettings& settings, OutputGeometry*
 
 struct RetargetStats {
   int64_t frames_in = 0, frames_out = 0;
-  double solve_seconds = 0;   // producing the meshes
-  double render_seconds = 0;  // rendering and packing
+  double analysis_seconds = 0;  // significance stage and scene cuts
+  double solve_seconds = 0;     // producing the meshes (window solves)
+  double render_seconds = 0;    // rendering and packing
   int64_t uncovered_pixels = 0;
+  int64_t scene_cuts = 0;
+  // Warp methods: per solved window.
+  int64_t windows = 0, fallback_windows = 0, degenerate_windows = 0;
+  int64_t iterations_total = 0, iterations_max = 0;
+  double residual_max = 0, error_px_max = 0;
+  int64_t fold_repairs = 0, coverage_repairs = 0;
+  int64_t regions_total = 0;  // analysis regions summed over frames
 };
 
 class Retargeter {
  public:
+  Retargeter();
+  ~Retargeter();
+  Retargeter(const Retargeter&) = delete;
+  Retargeter& operator=(const Retargeter&) = delete;
+
   Status open(const RetargetSettings& settings);
   const OutputGeometry& output_geometry() const { return geometry_; }
-  // Frames between a commit_input() and the pull() that returns that frame.
-  int latency_frames() const { return 0; }
+  // Commits a frame may wait before pull() returns it.
+  int latency_frames() const { return is_warp_method(settings_.method) ? settings_.window - 1 : 0; }
 
   // The next free input slot, sized at the source's stored eye size; the
   // caller writes the eyes there (right is nullptr for mono). kAgain when the
@@ -76,27 +116,49 @@ class Retargeter {
   // kEof: flushed and drained.
   Status pull(const Image420** frame, int64_t* pts);
   // The meshes of the frame last pulled, per output eye.
-  const WarpMesh& mesh(int output_eye) const { return meshes_[output_eye]; }
+  const WarpMesh& mesh(int output_eye) const { return *last_meshes_[output_eye]; }
 
-  // No more input: pull() drains what is held, then says kEof.
-  void flush() { flushing_ = true; }
-  // Forgets held frames (a seek); keeps every allocation.
+  // No more input: solves what is held; pull() drains it, then says kEof.
+  Status flush();
+  // Forgets held frames (a seek); keeps every allocation; the next frame
+  // starts a scene.
   void reset();
   const RetargetStats& stats() const { return stats_; }
+  // Bytes of the picture pools allocated at open (frames, output eyes,
+  // packed output); the analysis and solver state is not counted here.
+  std::size_t pool_bytes() const;
 
  private:
   struct Slot {
     Image420 eye[2];
     int64_t pts = 0;
+    GridSignificance significance[2];
+    WarpMesh mesh[2];  // per source eye
+    bool ready = false;
   };
+  Slot& slot_at(int i) { return ring_[(ring_head_ + i) % ring_.size()]; }
+  // Solves the `unsolved_` frames after the ready ones; `final_window`
+  // emits all of them and ends the scene, else the first `stride` are
+  // emitted and the solver slides.
+  Status solve_window(bool final_window);
+
   RetargetSettings settings_;
   OutputGeometry geometry_;
   std::vector<Slot> ring_;
   int ring_head_ = 0, ring_count_ = 0;
+  int ready_ = 0;     // frames at the head whose meshes are final
+  int unsolved_ = 0;  // frames after those, analysed, waiting for a window
   bool slot_open_ = false, flushing_ = false;
-  WarpMesh meshes_[2];
+  int64_t frame_index_ = 0;
+  const WarpMesh* last_meshes_[2] = {nullptr, nullptr};
+  WarpMesh baseline_meshes_[2];
+  Renderer renderers_[2];
   Image420 out_eye_[2];
   Image420 packed_;
+  SceneCutDetector cuts_;
+  std::unique_ptr<SignificanceAnalyzer> analyzer_;
+  std::unique_ptr<WarpSolver> solver_;
+  std::vector<const GridSignificance*> window_significance_;
   RetargetStats stats_;
 };
 

@@ -66,20 +66,27 @@ TEST_P(RetargeterSteadyState, ThreeHundredFramesWithoutAllocation) {
     const Image420* out = nullptr;
     int64_t pts = 0;
     while (retargeter.pull(&out, &pts).is_ok()) {
-      EXPECT_EQ(pts, pulled);
+      if (pts != pulled) ADD_FAILURE() << "frame " << pts << " came out as " << pulled;
       ++pulled;
     }
   };
-  for (int64_t n = 0; n < 4; ++n) step(n);  // warm-up
+  // Warm-up: two solver windows, so every stage has run once.
+  const int64_t warmup = 64, total = warmup + 300;
+  for (int64_t n = 0; n < warmup; ++n) step(n);
   platform::alloc_counter_arm();
-  for (int64_t n = 4; n < 304; ++n) step(n);
+  for (int64_t n = warmup; n < total; ++n) step(n);
   platform::alloc_counter_disarm();
   EXPECT_EQ(platform::alloc_counter_count(), 0);
-  EXPECT_EQ(pulled, 304);
+  ASSERT_TRUE(retargeter.flush().is_ok());
+  const Image420* out = nullptr;
+  int64_t pts = 0;
+  while (retargeter.pull(&out, &pts).is_ok()) ++pulled;
+  EXPECT_EQ(pulled, total);
 }
 
-INSTANTIATE_TEST_SUITE_P(Baselines, RetargeterSteadyState,
-                         ::testing::Values(Method::kLinear, Method::kCrop, Method::kLetterbox));
+INSTANTIATE_TEST_SUITE_P(Methods, RetargeterSteadyState,
+                         ::testing::Values(Method::kLinear, Method::kCrop, Method::kLetterbox, Method::kFloating,
+                                           Method::kFixed));
 
 }  // namespace
 }  // namespace sr

@@ -106,7 +106,7 @@ TEST_P(EveryMethod, SampleToFourThreeKeepsFramesAudioAndStereoTag) {
   EXPECT_FALSE(test::file_exists(out + ".partial"));
 }
 
-INSTANTIATE_TEST_SUITE_P(Methods, EveryMethod, ::testing::Values("linear", "crop", "letterbox"));
+INSTANTIATE_TEST_SUITE_P(Methods, EveryMethod, ::testing::Values("floating", "fixed", "linear", "crop", "letterbox"));
 
 TEST(Cli, OutputSizesFollowTheAspectRules) {
   const std::string dir = test::scratch_dir();
@@ -124,6 +124,8 @@ TEST(Cli, OutputSizesFollowTheAspectRules) {
       {"--aspect 4:3 --out-layout tab-half", 480, 360},
       {"--aspect 4:3 --out-layout left", 480, 360},
       {"--aspect 4:3 --out-layout right", 480, 360},
+      {"--aspect 4:3 --out-layout anaglyph", 480, 360},
+      {"--aspect 4:3 --out-layout anaglyph-dubois", 480, 360},
   };
   for (const Case& c : cases) {
     const std::string out = dir + "/out.mkv";
@@ -247,6 +249,7 @@ TEST(BadInput, EachGetsOneErrorLineAndNoOutput) {
       {"-i " + good + " --aspect 4:3 -o " + dir + "/no/such/dir/out.mkv", dir + "/no/such/dir/out.mkv", "cannot write"},
       {"-i " + good + " --aspect 4:3 -o " + dir + "/out.xyz", dir + "/out.xyz", "container"},
       {"-i " + good + " --aspect 4:3 --method wobble -o " + out, out, "--method"},
+      {"-i " + good + " --aspect 4:3 --max-memory 1 -o " + out, out, "over --max-memory 1 MiB"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.args);

@@ -1,0 +1,177 @@
+#include "runtime/decode_stage.h"
+
+#include <chrono>
+
+extern "C" {
+#include <libavcodec/packet.h>
+}
+
+namespace sr {
+
+namespace {
+constexpr auto kWaitSlice = std::chrono::milliseconds(50);
+constexpr int kAudioRing = 1024;
+}  // namespace
+
+DecodeStage::~DecodeStage() {
+  stop();
+  for (AVPacket*& p : audio_ring_) av_packet_free(&p);
+  av_packet_free(&scratch_packet_);
+}
+
+Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int depth) {
+  readers_ = readers;
+  count_ = count;
+  threaded_ = threaded;
+  const Size size = readers[0].info().size;
+  ring_.clear();
+  ring_.resize(threaded ? depth : 1);
+  for (Frame& f : ring_)
+    for (int i = 0; i < count; ++i) f.image[i].allocate(size.width, size.height);
+  audio_ring_.assign(kAudioRing, nullptr);
+  for (AVPacket*& p : audio_ring_)
+    if (!(p = av_packet_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
+  if (!(scratch_packet_ = av_packet_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
+  head_ = filled_ = audio_head_ = audio_count_ = 0;
+  holding_ = done_ = audio_done_ = stopping_ = false;
+  end_status_ = Status::ok();
+  if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
+  return Status::ok();
+}
+
+Status DecodeStage::decode_one(Frame* frame) {
+  Status s = readers_[0].read_video(frame->image[0], &frame->pts);
+  if (s.is_ok() && count_ == 2) {
+    int64_t right_pts = 0;
+    s = readers_[1].read_video(frame->image[1], &right_pts);
+    if (s.is_eof()) right_ended_first_ = true;
+  }
+  return s;
+}
+
+bool DecodeStage::move_audio() {
+  // Called with the lock NOT held; takes it per packet.
+  for (;;) {
+    if (!readers_[0].next_audio_packet(scratch_packet_).is_ok()) return true;
+    std::unique_lock<std::mutex> lock(mutex_, std::defer_lock);
+    if (threaded_) lock.lock();
+    while (audio_count_ == kAudioRing) {
+      if (!threaded_) return false;  // inline: the consumer empties it before the next frame
+      if (stopping_) return false;
+      changed_.wait_for(lock, kWaitSlice);
+    }
+    AVPacket* slot = audio_ring_[(audio_head_ + audio_count_) % kAudioRing];
+    av_packet_move_ref(slot, scratch_packet_);
+    ++audio_count_;
+    if (threaded_) changed_.notify_all();
+  }
+}
+
+Status DecodeStage::drain_remaining_audio() {
+  for (;;) {
+    const Status s = readers_[0].drain_audio();
+    if (!move_audio()) return Status::again();
+    if (s.is_ok()) return Status::ok();
+    if (!s.is_again()) return s;
+  }
+}
+
+void DecodeStage::thread_main() {
+  for (;;) {
+    int slot = 0;
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      // A free slot: not filled and not held by the consumer.
+      // filled_ counts the slot the consumer holds, so this never overwrites it.
+      while (filled_ >= static_cast<int>(ring_.size()) && !stopping_)
+        changed_.wait_for(lock, kWaitSlice);
+      if (stopping_) return;
+      slot = (head_ + filled_) % static_cast<int>(ring_.size());
+    }
+    const Status s = decode_one(&ring_[slot]);
+    move_audio();
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!s.is_ok()) {
+      end_status_ = s;
+      done_ = true;
+      changed_.notify_all();
+      lock.unlock();
+      const Status a = s.is_eof() ? drain_remaining_audio() : Status::ok();
+      lock.lock();
+      if (!a.is_ok() && !a.is_again() && end_status_.is_eof()) end_status_ = a;
+      audio_done_ = true;
+      changed_.notify_all();
+      return;
+    }
+    ++filled_;
+    changed_.notify_all();
+  }
+}
+
+Status DecodeStage::next(const Frame** frame) {
+  if (!threaded_) {
+    if (done_) return end_status_;
+    const Status s = decode_one(&ring_[0]);
+    move_audio();
+    if (!s.is_ok()) {
+      done_ = true;
+      end_status_ = s;
+      return s;
+    }
+    *frame = &ring_[0];
+    return Status::ok();
+  }
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (filled_ == 0 && !done_) changed_.wait_for(lock, kWaitSlice);
+  if (filled_ == 0) return end_status_;
+  holding_ = true;
+  *frame = &ring_[head_];
+  return Status::ok();
+}
+
+void DecodeStage::release() {
+  if (!threaded_) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!holding_) return;
+  holding_ = false;
+  head_ = (head_ + 1) % static_cast<int>(ring_.size());
+  --filled_;
+  changed_.notify_all();
+}
+
+Status DecodeStage::next_audio_packet(AVPacket* dst) {
+  std::unique_lock<std::mutex> lock(mutex_, std::defer_lock);
+  if (threaded_) lock.lock();
+  if (audio_count_ == 0) return Status::again();
+  av_packet_move_ref(dst, audio_ring_[audio_head_]);
+  audio_head_ = (audio_head_ + 1) % kAudioRing;
+  --audio_count_;
+  if (threaded_) changed_.notify_all();
+  return Status::ok();
+}
+
+bool DecodeStage::audio_complete() {
+  if (!threaded_) {
+    // Inline: queue what is left, a ring-full at a time.
+    if (audio_done_) return audio_count_ == 0;
+    const Status s = drain_remaining_audio();
+    if (s.is_ok() || (!s.is_again())) audio_done_ = true;
+    return false;
+  }
+  std::unique_lock<std::mutex> lock(mutex_);
+  if (!audio_done_ && audio_count_ == 0) changed_.wait_for(lock, kWaitSlice);
+  return audio_done_ && audio_count_ == 0;
+}
+
+void DecodeStage::stop() {
+  if (thread_.joinable()) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stopping_ = true;
+      changed_.notify_all();
+    }
+    thread_.join();
+  }
+}
+
+}  // namespace sr

@@ -1,0 +1,89 @@
+#pragma once
+// The decode stage of the file pipeline: demux + decode of one packed input
+// or of two eye files, optionally on its own thread, handing frames over a
+// fixed ring of `depth` decoded frames (backpressure: the decoder waits for a
+// free slot; nothing is queued without bound). Audio packets of the first
+// input travel over a fixed ring too, in demux order.
+//
+// Memory: every frame slot and audio packet is allocated in open().
+// Threads: with `threaded`, one decoder thread is the only user of the
+// readers; the caller's thread is the only consumer. Without it, next()
+// decodes inline. The frames handed out are the same bits either way.
+// Waiting: every wait is a timed wait on a condition variable that also
+// watches stop(), so a stopped stage never hangs its peer.
+#include <condition_variable>
+#include <cstdint>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include "io/video_reader.h"
+#include "runtime/image.h"
+#include "runtime/status.h"
+
+struct AVPacket;
+
+namespace sr {
+
+class DecodeStage {
+ public:
+  struct Frame {
+    Image420 image[2];  // image[1] only with two inputs (the right eye)
+    int64_t pts = 0;
+  };
+
+  DecodeStage() = default;
+  ~DecodeStage();
+  DecodeStage(const DecodeStage&) = delete;
+  DecodeStage& operator=(const DecodeStage&) = delete;
+
+  // `readers[0..count)` are open (count 1 or 2); the stage uses them until
+  // stop(). Frames are sized from readers[0].info().size.
+  Status open(VideoReader* readers, int count, bool threaded, int depth = 4);
+  // The next decoded frame (valid until release()), kEof after the last, or
+  // the decode error that ended the input.
+  Status next(const Frame** frame);
+  void release();
+  // The oldest audio packet demuxed so far; kAgain when none is waiting.
+  Status next_audio_packet(AVPacket* dst);
+  // After next() said kEof: true once every audio packet of the input has
+  // been queued (the caller keeps taking them with next_audio_packet).
+  bool audio_complete();
+  // Ends the thread (if any); idempotent.
+  void stop();
+  // Bytes of the decoded-frame ring.
+  std::size_t pool_bytes() const {
+    std::size_t bytes = 0;
+    for (const Frame& f : ring_) bytes += f.image[0].storage_bytes() + f.image[1].storage_bytes();
+    return bytes;
+  }
+  // Warnings the decoder had (the right input ended first).
+  bool right_ended_first() const { return right_ended_first_; }
+
+ private:
+  void thread_main();
+  // Decodes into `frame`; called by the thread or inline.
+  Status decode_one(Frame* frame);
+  // Moves the reader's queued audio into the audio ring (waits for room).
+  bool move_audio();
+  Status drain_remaining_audio();
+
+  VideoReader* readers_ = nullptr;
+  int count_ = 1;
+  bool threaded_ = false;
+  std::vector<Frame> ring_;
+  std::vector<AVPacket*> audio_ring_;
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  // Guarded by mutex_ when threaded.
+  int head_ = 0, filled_ = 0;   // frames ready: [head_, head_ + filled_)
+  bool holding_ = false;        // the consumer holds ring_[head_]
+  int audio_head_ = 0, audio_count_ = 0;
+  bool done_ = false, audio_done_ = false, stopping_ = false;
+  Status end_status_;
+  bool right_ended_first_ = false;
+  AVPacket* scratch_packet_ = nullptr;
+  std::thread thread_;
+};
+
+}  // namespace sr

@@ -1,0 +1,108 @@
+// The Retargeter's windowing: every frame comes out once, in order, within
+// the latency it states; scenes are solved on their own.
+#include <gtest/gtest.h>
+
+#include "runtime/retargeter.h"
+#include "tools/sample/sample_generator.h"
+
+namespace sr {
+namespace {
+
+struct RunResult {
+  int64_t frames_out = 0;
+  int max_wait = 0;  // commits between a frame's commit and its pull
+  RetargetStats stats;
+};
+
+RunResult run_clip(Method method, int frames, int cuts, double pan, int window = 30, int stride = 8) {
+  sample::SampleSettings s;
+  s.eye_size = {320, 180};
+  s.frames = frames;
+  s.cuts = cuts;
+  s.objects = 3;
+  s.pan_px_per_frame = pan;
+  s.seed = 21;
+  sample::SampleGenerator gen;
+  EXPECT_TRUE(gen.open(s).is_ok());
+
+  RetargetSettings settings;
+  settings.eyes = 2;
+  settings.source_eye = EyeGeometry{{320, 180}, {320, 180}};
+  settings.target_eye_display = {240, 180};
+  settings.method = method;
+  settings.window = window;
+  settings.stride = stride;
+  Retargeter r;
+  EXPECT_TRUE(r.open(settings).is_ok());
+  RunResult result;
+  std::vector<int64_t> committed_at;
+  int64_t commits = 0;
+  auto drain = [&] {
+    const Image420* out = nullptr;
+    int64_t pts = 0;
+    while (r.pull(&out, &pts).is_ok()) {
+      EXPECT_EQ(pts, result.frames_out);  // in order, none lost
+      EXPECT_EQ(out->width(), 480);
+      EXPECT_EQ(out->height(), 180);
+      result.max_wait = std::max(result.max_wait, static_cast<int>(commits - 1 - committed_at[pts]));
+      ++result.frames_out;
+    }
+  };
+  for (int t = 0; t < frames; ++t) {
+    EXPECT_TRUE(gen.render(t).is_ok());
+    Image420 *left = nullptr, *right = nullptr;
+    Status st = r.input_slot(&left, &right);
+    if (st.is_again()) {
+      drain();
+      st = r.input_slot(&left, &right);
+    }
+    EXPECT_TRUE(st.is_ok()) << st.message();
+    copy_rect(gen.stored_eye(0), ImageRect{0, 0, 320, 180}, *left);
+    copy_rect(gen.stored_eye(1), ImageRect{0, 0, 320, 180}, *right);
+    committed_at.push_back(commits++);
+    EXPECT_TRUE(r.commit_input(t).is_ok());
+    drain();
+  }
+  EXPECT_TRUE(r.flush().is_ok());
+  drain();
+  const Image420* out = nullptr;
+  int64_t pts = 0;
+  EXPECT_TRUE(r.pull(&out, &pts).is_eof());
+  EXPECT_LE(result.max_wait, r.latency_frames());
+  result.stats = r.stats();
+  return result;
+}
+
+TEST(Retargeter, BaselineEmitsEachFrameAtOnce) {
+  const RunResult r = run_clip(Method::kLinear, 20, 0, 0);
+  EXPECT_EQ(r.frames_out, 20);
+  EXPECT_EQ(r.max_wait, 0);
+}
+
+TEST(Retargeter, FloatingEmitsEveryFrameInOrderWithinTheWindowLatency) {
+  const RunResult r = run_clip(Method::kFloating, 70, 0, 1.0);
+  EXPECT_EQ(r.frames_out, 70);
+  EXPECT_EQ(r.max_wait, 29);  // the first frame of a window waits for W - 1 more
+  // Windows of 30 with stride 8 over 70 frames: solved when frames 29, 37,
+  // 45, 53, 61 and 69 arrive, then the last 22 at flush.
+  EXPECT_EQ(r.stats.windows, 7);
+  EXPECT_EQ(r.stats.uncovered_pixels, 0);
+}
+
+TEST(Retargeter, ScenesAreSolvedOnTheirOwn) {
+  // Two cuts in 60 frames: scenes of 20 frames, each shorter than a window,
+  // so each is one window of its own, solved when the next scene starts.
+  const RunResult r = run_clip(Method::kFloating, 60, 2, 0);
+  EXPECT_EQ(r.frames_out, 60);
+  EXPECT_EQ(r.stats.scene_cuts, 2);
+  EXPECT_EQ(r.stats.windows, 3);
+}
+
+TEST(Retargeter, FixedMethodToo) {
+  const RunResult r = run_clip(Method::kFixed, 40, 0, 2.0, 16, 4);
+  EXPECT_EQ(r.frames_out, 40);
+  EXPECT_LE(r.max_wait, 15);
+}
+
+}  // namespace
+}  // namespace sr
