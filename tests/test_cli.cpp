@@ -259,3 +259,34 @@ TEST(BadInput, EachGetsOneErrorLineAndNoOutput) {
 
 }  // namespace
 }  // namespace sr
+
+namespace sr {
+namespace {
+
+TEST(Cli, FloatingWritesDebugPicturesAndSolverStats) {
+  const std::string dir = test::scratch_dir();
+  const std::string in = make_sample(dir, "--size 320x180 --frames 12 --layout sbs --pan 1");
+  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --protect 0-0.2:10,10,60,40 --debug-dir " +
+                          dir + "/debug --debug-every 5 --solver-check -o " + dir + "/out.mkv --stats-json " + dir +
+                          "/s.json");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  for (const char* kind : {"saliency", "segments", "significance", "overlay"})
+    for (const char* frame : {"000000", "000005", "000010"})
+      EXPECT_TRUE(test::file_exists(dir + "/debug/" + frame + "_left_" + kind + ".png")) << frame << kind;
+  EXPECT_FALSE(test::file_exists(dir + "/debug/000001_left_overlay.png"));
+  const json stats = json::parse(test::read_file(dir + "/s.json"));
+  EXPECT_EQ(stats["latency_frames"], 29);
+  EXPECT_EQ(stats["solver"]["windows"], 1);  // 12 frames: one window, at flush
+  EXPECT_LE(stats["solver"]["error_px_max"].get<double>(), 0.05);
+  EXPECT_TRUE(stats["analysis"].contains("regions_per_frame"));
+  EXPECT_TRUE(stats["stage_ms_per_frame"].contains("analysis"));
+}
+
+TEST(Cli, MalformedProtectIsABadCommandLine) {
+  const auto r = retarget("-i x.mkv --aspect 4:3 --protect 3-1:0,0,10,10 -o y.mkv");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(r.stderr_text.rfind("stereoretarget: error: --protect", 0), 0u) << r.stderr_text;
+}
+
+}  // namespace
+}  // namespace sr
