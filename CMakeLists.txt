@@ -27,7 +27,7 @@ if(SR_SANITIZE)
   # -Wno-mismatched-new-delete: GCC 12 flags the tests' replaced operator new
   # (allocation counting) as mismatched under the sanitizers, wrongly.
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all
-                      -Wno-mismatched-new-delete)
+                      $<$<COMPILE_LANGUAGE:CXX>:-Wno-mismatched-new-delete>)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
