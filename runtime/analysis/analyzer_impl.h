@@ -27,6 +27,7 @@ struct SignificanceAnalyzer::Impl {
   bool shrink_width = true, shrink_height = false;
 
   analysis::BoxDownscaler down_y, down_c;
+  analysis::BilinearUpscaler up_coarse;  // coarse -> analysis size
   struct Eye {
     analysis::Plane8 y, u, v;          // analysis resolution
     analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features

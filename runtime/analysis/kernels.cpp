@@ -21,9 +21,74 @@ void BoxDownscaler::open(int src_w, int src_h, int dst_w, int dst_h) {
     y1_[j] = std::min(y1_[j], src_h);
   }
   acc_.assign(src_w, 0);
+  sums_.assign(dst_w, 0);
+  recip_.assign(dst_w, 0);
+  recip_used_ = -1;
+  box_w_ = x1_[0] - x0_[0];
+  for (int i = 0; i < dst_w; ++i)
+    if (x0_[i] != i * box_w_ || x1_[i] - x0_[i] != box_w_) box_w_ = 0;
 }
 
+namespace {
+// Sums of boxes of K columns, boxes tiling the row from column 0.
+template <int K>
+void box_sums(const uint16_t* acc, int count, uint32_t* out) {
+  for (int i = 0; i < count; ++i) {
+    uint32_t s = 0;
+    for (int k = 0; k < K; ++k) s += acc[i * K + k];
+    out[i] = s;
+  }
+}
+}  // namespace
+
 void BoxDownscaler::run(const uint8_t* src, int src_stride, Plane8* dst) {
+  uint16_t* acc = acc_.data();
+  uint32_t* sums = sums_.data();
+  for (int j = 0; j < dst_h_; ++j) {
+    const int rows = y1_[j] - y0_[j];
+    const int stride = std::max(1, rows / 3);
+    const uint8_t* r0 = src + static_cast<std::ptrdiff_t>(y0_[j]) * src_stride;
+    for (int x = 0; x < src_w_; ++x) acc[x] = r0[x];
+    int used = 1;
+    for (int y = y0_[j] + stride; y < y1_[j]; y += stride, ++used) {
+      const uint8_t* r = src + static_cast<std::ptrdiff_t>(y) * src_stride;
+      for (int x = 0; x < src_w_; ++x) acc[x] = static_cast<uint16_t>(acc[x] + r[x]);
+    }
+    switch (box_w_) {
+      case 1: for (int i = 0; i < dst_w_; ++i) sums[i] = acc[i]; break;
+      case 2: box_sums<2>(acc, dst_w_, sums); break;
+      case 3: box_sums<3>(acc, dst_w_, sums); break;
+      case 4: box_sums<4>(acc, dst_w_, sums); break;
+      case 5: box_sums<5>(acc, dst_w_, sums); break;
+      case 6: box_sums<6>(acc, dst_w_, sums); break;
+      case 8: box_sums<8>(acc, dst_w_, sums); break;
+      default:
+        for (int i = 0; i < dst_w_; ++i) {
+          uint32_t s = 0;
+          for (int x = x0_[i]; x < x1_[i]; ++x) s += acc[x];
+          sums[i] = s;
+        }
+    }
+    // (s + n/2) / n as (s + n/2) * ceil(2^40 / n) >> 40: exact while
+    // (s + n/2) * n < 2^40 (the error of the reciprocal stays below 1/n),
+    // which holds for n < 2^16 as s <= 255 n. Larger boxes divide.
+    if (used != recip_used_) {
+      for (int i = 0; i < dst_w_; ++i) {
+        const uint64_t nn = static_cast<uint64_t>(used) * static_cast<uint64_t>(x1_[i] - x0_[i]);
+        recip_[i] = nn < (1u << 16) ? ((uint64_t{1} << 40) + nn - 1) / nn : 0;
+      }
+      recip_used_ = used;
+    }
+    uint8_t* out = dst->row(j);
+    for (int i = 0; i < dst_w_; ++i) {
+      const uint32_t nn = static_cast<uint32_t>(used) * static_cast<uint32_t>(x1_[i] - x0_[i]);
+      const uint64_t num = sums[i] + nn / 2;
+      out[i] = static_cast<uint8_t>(recip_[i] != 0 ? (num * recip_[i]) >> 40 : num / nn);
+    }
+  }
+}
+
+void BoxDownscaler::run_reference(const uint8_t* src, int src_stride, Plane8* dst) {
   uint16_t* acc = acc_.data();
   for (int j = 0; j < dst_h_; ++j) {
     // Tall boxes are sampled every stride-th row (at most 5 rows per box,
@@ -124,6 +189,43 @@ void upscale_bilinear(const PlaneF& in, float scale, PlaneF* out) {
       const float tx = sx - static_cast<float>(x0);
       const float top = a[x0] + (a[x1] - a[x0]) * tx;
       const float bottom = b[x0] + (b[x1] - b[x0]) * tx;
+      o[x] = (top + (bottom - top) * ty) * scale;
+    }
+  }
+}
+
+void BilinearUpscaler::open(int in_w, int in_h, int out_w, int out_h) {
+  x0_.assign(out_w, 0), x1_.assign(out_w, 0), tx_.assign(out_w, 0.0f);
+  y0_.assign(out_h, 0), y1_.assign(out_h, 0), ty_.assign(out_h, 0.0f);
+  const float fx = static_cast<float>(in_w) / static_cast<float>(out_w);
+  const float fy = static_cast<float>(in_h) / static_cast<float>(out_h);
+  for (int y = 0; y < out_h; ++y) {
+    float sy = (static_cast<float>(y) + 0.5f) * fy - 0.5f;
+    sy = std::clamp(sy, 0.0f, static_cast<float>(in_h - 1));
+    y0_[y] = std::min(static_cast<int>(sy), in_h - 1), y1_[y] = std::min(y0_[y] + 1, in_h - 1);
+    ty_[y] = sy - static_cast<float>(y0_[y]);
+  }
+  for (int x = 0; x < out_w; ++x) {
+    float sx = (static_cast<float>(x) + 0.5f) * fx - 0.5f;
+    sx = std::clamp(sx, 0.0f, static_cast<float>(in_w - 1));
+    x0_[x] = std::min(static_cast<int>(sx), in_w - 1), x1_[x] = std::min(x0_[x] + 1, in_w - 1);
+    tx_[x] = sx - static_cast<float>(x0_[x]);
+  }
+}
+
+void BilinearUpscaler::run(const PlaneF& in, float scale, PlaneF* out) const {
+  const int w = static_cast<int>(x0_.size()), h = static_cast<int>(y0_.size());
+  const int32_t* x0 = x0_.data();
+  const int32_t* x1 = x1_.data();
+  const float* tx = tx_.data();
+  for (int y = 0; y < h; ++y) {
+    const float* a = in.row(y0_[y]);
+    const float* b = in.row(y1_[y]);
+    const float ty = ty_[y];
+    float* o = out->row(y);
+    for (int x = 0; x < w; ++x) {
+      const float top = a[x0[x]] + (a[x1[x]] - a[x0[x]]) * tx[x];
+      const float bottom = b[x0[x]] + (b[x1[x]] - b[x0[x]]) * tx[x];
       o[x] = (top + (bottom - top) * ty) * scale;
     }
   }

@@ -38,12 +38,20 @@ using PlaneF = Plane<float>;
 class BoxDownscaler {
  public:
   void open(int src_w, int src_h, int dst_w, int dst_h);
+  // Fast: boxes of one width summed with a fixed-length loop, the rounding
+  // division by a multiply with an exact 40-bit reciprocal.
   void run(const uint8_t* src, int src_stride, Plane8* dst);
+  // Plain version of run(), the same bytes (tests/test_analysis_kernels.cpp).
+  void run_reference(const uint8_t* src, int src_stride, Plane8* dst);
 
  private:
   int src_w_ = 0, src_h_ = 0, dst_w_ = 0, dst_h_ = 0;
+  int box_w_ = 0;  // > 0: every box is box_w_ columns wide and boxes tile the row from 0
   std::vector<int> x0_, x1_, y0_, y1_;
   std::vector<uint16_t> acc_;
+  std::vector<uint32_t> sums_;
+  std::vector<uint64_t> recip_;  // per output column, for recip_used_ rows per box
+  int recip_used_ = -1;
 };
 
 // [1 2 1] x [1 2 1] / 16 blur, edges replicated. `tmp` is scratch of the
@@ -54,7 +62,21 @@ void half_size(const Plane8& in, Plane8* out);
 // Box mean over a (2r+1)^2 window, edges clamped (the window shrinks).
 void box_mean(const PlaneF& in, int radius, PlaneF* tmp, PlaneF* out);
 // Bilinear upscale of `in` to out's size (pixel centres aligned), times `scale`.
+// The plain version; BilinearUpscaler gives the same bits faster.
 void upscale_bilinear(const PlaneF& in, float scale, PlaneF* out);
+
+// upscale_bilinear with the sample positions and weights of every column and
+// row computed once at open (by the same float expressions: same bits).
+class BilinearUpscaler {
+ public:
+  void open(int in_w, int in_h, int out_w, int out_h);
+  // in: in_w x in_h; out: out_w x out_h (the sizes given at open).
+  void run(const PlaneF& in, float scale, PlaneF* out) const;
+
+ private:
+  std::vector<int32_t> x0_, x1_, y0_, y1_;
+  std::vector<float> tx_, ty_;
+};
 
 // Global translation between two frames of one eye (coarse luma): the shift g
 // that minimises the mean absolute difference cur(p) - prev(p - g), searched

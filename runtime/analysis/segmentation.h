@@ -19,6 +19,10 @@
 // min_size into their lightest neighbour (FH's post-processing).
 //
 // Memory: open() sizes everything; run() does not allocate.
+//
+// ReferenceVolumeSegmenter (segmentation_ref.h) is the plain version of the
+// same algorithm; tests/test_analysis_kernels.cpp checks both give the same
+// labels and ids on random input.
 #include <cstdint>
 #include <cstdlib>
 #include <vector>
@@ -66,10 +70,27 @@ class VolumeSegmenter {
   int64_t next_id() const { return next_id_; }
 
  private:
+  // Union-find: parent_ alone (a dense int32 array that stays in cache: the
+  // lookups walk it), and the fields the FH pass reads of the two roots of
+  // every edge together in one 12-byte record.
+  struct Node {
+    int32_t anchor;      // previous-frame object held (-1: none)
+    float thr;           // max(int, int_prev) + 4k / total_size: FH's merge threshold
+    int32_t total_size;  // pixels of this frame plus the anchor's past size
+  };
+  // The same state for the region passes, per compact component.
+  struct Region {
+    int32_t parent, anchor, total_size, cur_size, node;  // node: union-find index, breaks size ties
+    uint16_t in, in_prev;
+  };
   int find(int a);
   void unite(int ra, int rb, uint16_t w, bool post);
-  void merge_enclosed(const PlaneF* disparity);
-  void merge_shading(const uint8_t* const f[2][kFeatures]);
+  int rfind(int a);
+  int runite(int ra, int rb);
+  void build_edges(const uint8_t* const f[2][kFeatures], const uint8_t* const pf[2][kFeatures], const PlaneF* disparity,
+                   float gx, float gy);
+  void merge_enclosed(const PlaneF* disparity, const uint8_t* const f[2][kFeatures]);
+  void merge_shading();
   int dist(const uint8_t* const a[kFeatures], int ia, const uint8_t* const b[kFeatures], int ib) const {
     int d = s_.luma_weight_q * std::abs(a[0][ia] - b[0][ib]) + 4 * (std::abs(a[1][ia] - b[1][ib]) + std::abs(a[2][ia] - b[2][ib]));
     if (s_.saliency_weight_q != 0) d += s_.saliency_weight_q * std::abs(a[3][ia] - b[3][ib]);
@@ -83,18 +104,29 @@ class VolumeSegmenter {
   int32_t next_id_ = 1;
 
   // Union-find over [0, eyes * n) pixels + [eyes * n, eyes * n + prev_count) anchors.
-  std::vector<int32_t> parent_, cur_size_, anchor_;
-  std::vector<int32_t> total_size_;
+  std::vector<int32_t> parent_;
+  std::vector<Node> node_;
+  std::vector<int32_t> cur_size_;
   std::vector<uint16_t> int_;      // max merge weight within this frame
   std::vector<uint16_t> int_prev_; // anchors: the object's internal difference last frame
-  std::vector<float> thr_;
 
-  // Edges, then sorted by weight.
-  std::vector<int64_t> e_, sorted_;  // (a << 32 | b), in generation / weight order
-  std::vector<uint16_t> ew_, sw_;
-  std::vector<int32_t> root_;  // pixel -> root after the FH passes
-  std::vector<int32_t> bucket_;
+  // Edge weights per kind, then the edges sorted by weight (counting sort;
+  // bucket_[b] .. bucket_[b + 1] hold weight b). An edge is (a, b) packed a | b << 32.
+  std::vector<int32_t> w_right_, w_down_, w_stereo_, w_time_;  // -1: no edge
+  std::vector<int32_t> to_stereo_, to_time_;                   // the other end (node)
+  std::vector<int32_t> best_w_, best_j_;                       // row scratch of the candidate search
+  std::vector<uint64_t> sorted_;
+  std::vector<int32_t> bucket_, hist_;  // hist_: four interleaved histograms (absent edges count in bin 0)
+  std::vector<uint8_t> small_;  // per node: its FH component is below min_size
   int edges_ = 0;
+
+  // Compact components after the FH passes (pixel order of first appearance).
+  std::vector<int32_t> comp0_;        // pixel -> compact component
+  std::vector<int32_t> compact_of_;   // union-find root -> compact component (-1: none)
+  std::vector<Region> reg_;
+  int regions_ = 0;
+  std::vector<int32_t> pairs_, scount_;  // neighbouring pixels in two regions (r, q, ...); pixels per region
+  int pairs_used_ = 0;
 
   std::vector<int32_t> labels_[2], prev_labels_[2];
   Plane8 prev_feat_[2][kFeatures];

@@ -193,6 +193,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
 
   down_y.open(s.stored_width, s.stored_height, aw, ah);
   down_c.open((s.stored_width + 1) / 2, (s.stored_height + 1) / 2, aw, ah);
+  up_coarse.open(cw, ch, aw, ah);
   for (int e = 0; e < 2; ++e) {
     Eye& E = eye[e];
     const bool on = e < eyes;
@@ -214,7 +215,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   hist_n.assign(kColourBins, 0), hist_y.assign(kColourBins, 0), hist_u.assign(kColourBins, 0),
       hist_v.assign(kColourBins, 0);
   occupied.assign(kColourBins, 0), bin_contrast.assign(kColourBins, 0);
-  value_hist.assign(kSaliencyBins, 0);
+  value_hist.assign(4 * kSaliencyBins, 0);
 
   analysis::SegmenterSettings ss;
   ss.width = aw, ss.height = ah, ss.stereo = eyes == 2;
@@ -271,11 +272,19 @@ void SignificanceAnalyzer::Impl::prepare_eye(const Image420& img, Eye& e) {
 
 float SignificanceAnalyzer::Impl::percentile(const float* values, int count, double q, int) {
   // Values in [0, 1]; 256 bins, the bin's upper edge.
+  // Most values share a bin (saliency is mostly 0): four interleaved
+  // histograms keep the increments from waiting on each other.
   std::fill(value_hist.begin(), value_hist.end(), 0u);
-  for (int i = 0; i < count; ++i) {
-    const int b = std::clamp(static_cast<int>(values[i] * kSaliencyBins), 0, kSaliencyBins - 1);
-    ++value_hist[b];
+  uint32_t* h = value_hist.data();
+  auto bin = [&](float v) { return std::clamp(static_cast<int>(v * kSaliencyBins), 0, kSaliencyBins - 1); };
+  int i = 0;
+  for (; i + 4 <= count; i += 4) {
+    ++h[bin(values[i])], ++h[kSaliencyBins + bin(values[i + 1])];
+    ++h[2 * kSaliencyBins + bin(values[i + 2])], ++h[3 * kSaliencyBins + bin(values[i + 3])];
   }
+  for (; i < count; ++i) ++h[bin(values[i])];
+  for (int b = 0; b < kSaliencyBins; ++b)
+    h[b] += h[kSaliencyBins + b] + h[2 * kSaliencyBins + b] + h[3 * kSaliencyBins + b];
   const double target = q * count;
   double acc = 0;
   for (int b = 0; b < kSaliencyBins; ++b) {
@@ -397,11 +406,11 @@ void SignificanceAnalyzer::Impl::combine_saliency(Eye& e, bool with_depth, bool 
   float* S = e.saliency.px.data();
   for (int i = 0; i < n; ++i) S[i] = wc * e.colour.px[i];
   if (wd > 0) {
-    analysis::upscale_bilinear(e.depth_c, 1.0f, &e.cue_a);
+    up_coarse.run(e.depth_c, 1.0f, &e.cue_a);
     for (int i = 0; i < n; ++i) S[i] += wd * e.cue_a.px[i];
   }
   if (wm > 0) {
-    analysis::upscale_bilinear(e.motion_c, 1.0f, &e.cue_a);
+    up_coarse.run(e.motion_c, 1.0f, &e.cue_a);
     for (int i = 0; i < n; ++i) S[i] += wm * e.cue_a.px[i];
   }
   const float inv = total > 0 ? 1.0f / total : 0.0f;
@@ -640,7 +649,7 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
   if (with_depth) {
     matcher.run(eye[0].coarse, eye[1].coarse, &disp_c, &conf_c);
     analysis::warp_disparity_to_right(disp_c, &disp_c_right);
-    analysis::upscale_bilinear(disp_c, 2.0f, &disp_a);
+    up_coarse.run(disp_c, 2.0f, &disp_a);
   }
   for (int e = 0; e < eyes; ++e) {
     Eye& E = eye[e];

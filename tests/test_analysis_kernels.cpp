@@ -1,0 +1,121 @@
+// The fast kernels of the significance stage against their plain versions,
+// on the same random input (as checkasm does): they must give the same bits.
+//   VolumeSegmenter   vs ReferenceVolumeSegmenter (segmentation_ref.cpp)
+//   BoxDownscaler::run vs BoxDownscaler::run_reference
+//   BilinearUpscaler  vs upscale_bilinear
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "runtime/analysis/kernels.h"
+#include "runtime/analysis/segmentation.h"
+#include "runtime/analysis/segmentation_ref.h"
+
+namespace sr::analysis {
+namespace {
+
+// Piecewise-flat planes (random rectangles) with noise: large regions, small
+// specks and texture, so every merge rule of the segmenter gets work.
+void random_features(std::mt19937& rng, int w, int h, int shift, Plane8 planes[kFeatures]) {
+  std::uniform_int_distribution<int> u8(0, 255), noise(-3, 3), coin(0, 9);
+  for (int p = 0; p < kFeatures; ++p) planes[p].allocate(w, h, static_cast<uint8_t>(u8(rng)));
+  for (int k = 0; k < 24; ++k) {
+    std::uniform_int_distribution<int> xs(0, w - 1), ys(0, h - 1);
+    const int x0 = xs(rng), y0 = ys(rng), x1 = std::min(w, x0 + 4 + xs(rng) / 2), y1 = std::min(h, y0 + 4 + ys(rng) / 2);
+    const int vals[kFeatures] = {u8(rng), u8(rng), u8(rng), u8(rng)};
+    for (int p = 0; p < kFeatures; ++p)
+      for (int y = y0; y < y1; ++y)
+        for (int x = std::max(0, x0 + shift); x < std::min(w, x1 + shift); ++x) planes[p].at(x, y) = static_cast<uint8_t>(vals[p]);
+  }
+  for (int p = 0; p < kFeatures; ++p)
+    for (auto& v : planes[p].px)
+      if (coin(rng) < 3) v = static_cast<uint8_t>(std::clamp(v + noise(rng), 0, 255));
+}
+
+void compare_segmenters(const SegmenterSettings& ss, uint32_t seed) {
+  VolumeSegmenter fast;
+  ReferenceVolumeSegmenter ref;
+  fast.open(ss), ref.open(ss);
+  std::mt19937 rng(seed);
+  const int w = ss.width, h = ss.height;
+  Plane8 l[kFeatures], r[kFeatures];
+  PlaneF disp;
+  disp.allocate(w, h);
+  std::uniform_real_distribution<float> dd(-3.0f, 6.0f), gm(-2.5f, 2.5f);
+  for (int t = 0; t < 6; ++t) {
+    random_features(rng, w, h, 0, l);
+    random_features(rng, w, h, -2, r);
+    for (auto& d : disp.px) d = dd(rng);
+    if (t == 3) fast.reset(), ref.reset();
+    const Plane8* fl[kFeatures] = {&l[0], &l[1], &l[2], &l[3]};
+    const Plane8* fr[kFeatures] = {&r[0], &r[1], &r[2], &r[3]};
+    const float gx = gm(rng), gy = gm(rng);
+    fast.run(fl, ss.stereo ? fr : nullptr, ss.stereo ? &disp : nullptr, gx, gy);
+    ref.run(fl, ss.stereo ? fr : nullptr, ss.stereo ? &disp : nullptr, gx, gy);
+    ASSERT_EQ(fast.count(), ref.count()) << "frame " << t;
+    ASSERT_EQ(fast.next_id(), ref.next_id()) << "frame " << t;
+    for (int c = 0; c < fast.count(); ++c) {
+      ASSERT_EQ(fast.id(c), ref.id(c)) << "frame " << t << " component " << c;
+      ASSERT_EQ(fast.previous(c), ref.previous(c)) << "frame " << t << " component " << c;
+    }
+    for (int e = 0; e < (ss.stereo ? 2 : 1); ++e)
+      ASSERT_EQ(std::memcmp(fast.labels(e), ref.labels(e), sizeof(int32_t) * w * h), 0) << "frame " << t << " eye " << e;
+  }
+}
+
+TEST(AnalysisKernels, SegmenterMatchesReferenceStereo) {
+  SegmenterSettings ss;
+  ss.width = 96, ss.height = 54;
+  for (uint32_t seed = 1; seed <= 4; ++seed) compare_segmenters(ss, seed);
+}
+
+TEST(AnalysisKernels, SegmenterMatchesReferenceOtherSettings) {
+  SegmenterSettings ss;
+  ss.width = 61, ss.height = 37;  // odd sizes
+  ss.saliency_weight_q = 3, ss.luma_weight_q = 4, ss.k = 150, ss.min_size = 40;
+  compare_segmenters(ss, 11);
+  ss.stereo = false;
+  compare_segmenters(ss, 12);
+}
+
+TEST(AnalysisKernels, BoxDownscalerMatchesReference) {
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<int> u8(0, 255);
+  const int sizes[][4] = {{1920, 1080, 320, 180}, {960, 540, 320, 180}, {640, 360, 320, 180}, {320, 180, 320, 180},
+                          {1000, 701, 333, 97},   {4096, 2160, 32, 16}, {77, 45, 19, 16},      {1280, 720, 160, 90}};
+  for (const auto& sz : sizes) {
+    const int sw = sz[0], sh = sz[1], stride = sw + 13;
+    std::vector<uint8_t> src(static_cast<std::size_t>(stride) * sh);
+    for (auto& v : src) v = static_cast<uint8_t>(u8(rng));
+    BoxDownscaler d;
+    d.open(sw, sh, sz[2], sz[3]);
+    Plane8 a, b;
+    a.allocate(sz[2], sz[3]), b.allocate(sz[2], sz[3]);
+    d.run(src.data(), stride, &a);
+    d.run_reference(src.data(), stride, &b);
+    EXPECT_EQ(a.px, b.px) << sw << "x" << sh << " -> " << sz[2] << "x" << sz[3];
+  }
+}
+
+TEST(AnalysisKernels, BilinearUpscalerMatchesReference) {
+  std::mt19937 rng(6);
+  std::uniform_real_distribution<float> v(-10.0f, 10.0f);
+  const int sizes[][4] = {{160, 90, 320, 180}, {33, 17, 100, 61}, {1, 1, 8, 8}, {50, 40, 51, 41}};
+  for (const auto& sz : sizes) {
+    PlaneF in, a, b;
+    in.allocate(sz[0], sz[1]), a.allocate(sz[2], sz[3]), b.allocate(sz[2], sz[3]);
+    for (auto& x : in.px) x = v(rng);
+    BilinearUpscaler up;
+    up.open(sz[0], sz[1], sz[2], sz[3]);
+    for (float scale : {1.0f, 2.0f, 0.37f}) {
+      up.run(in, scale, &a);
+      upscale_bilinear(in, scale, &b);
+      EXPECT_EQ(std::memcmp(a.px.data(), b.px.data(), sizeof(float) * a.px.size()), 0) << sz[0] << "x" << sz[1];
+    }
+  }
+}
+
+}  // namespace
+}  // namespace sr::analysis
