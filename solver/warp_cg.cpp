@@ -1,4 +1,5 @@
 // The conjugate gradient of the warp solver and its preconditioners.
+#include <algorithm>
 #include <cmath>
 
 #include "solver/warp_solver.h"
@@ -58,7 +59,14 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
   apply_operator(p, q);
   for (int i = 0; i < n; ++i) z[i] = fr[i] * (b[i] - q[i]);
   double bn2 = wnorm2(z, wd, n);
-  if (!(bn2 > 0)) bn2 = 1;  // the uniform scale solves it: judge the residual absolutely
+  // When the uniform scale (nearly) solves the system (an identity target),
+  // its residual is rounding noise and a ratio to it means nothing. Floor:
+  // the scaled residual of moving every free vertex by 1e-6 px, since
+  // ||D^-1/2 A e||^2 ~ sum d_i e_i^2. Far below any real interior force.
+  double dsum = 0;
+  for (int i = 0; i < n; ++i) dsum += fr[i] * diag_[i];
+  bn2 = std::max(bn2, 1e-12 * dsum);
+  if (!(bn2 > 0)) bn2 = 1;
   apply_operator(u, q);
   for (int i = 0; i < n; ++i) r[i] = fr[i] * (b[i] - q[i]);
   double res = std::sqrt(wnorm2(r, wd, n) / bn2);

@@ -22,6 +22,11 @@ constexpr double kMinAreaShare = 1e-3;
 // Output pixels: a floating boundary vertex this close to the crop edge (or
 // inside it, by float rounding) is put exactly on it.
 constexpr float kSnapPx = 1e-3f;
+// Section III-C: significant content (w >= T_s = 0.5) further past a crop
+// edge than this (shrink-frame pixels) holds that side of its frame.
+constexpr float kSignificant = 0.5f;
+constexpr double kContentTol = 0.5;
+constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
 constexpr double kFoldStiffening = 10;
 constexpr int kMaxRounds = 12;
@@ -75,6 +80,10 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
     return invalid_argument("solver: need 0 < tolerance < 1 and max_iterations >= 1");
   if (!(s.fixed_warp_fraction >= 0 && s.fixed_warp_fraction <= 1))
     return invalid_argument("solver: fixed_warp_fraction must be in [0, 1]");
+  // beta = 0 would leave a frame with no content (every Eq. 6 weight soft)
+  // without an x anchor: a singular system.
+  if (!(s.boundary_weight_scale > 0 && s.boundary_weight_scale <= 1e6))
+    return invalid_argument("solver: boundary_weight_scale must be in (0, 1e6]");
   s_ = s;
   nc_ = g.cols + 1;
   nr_ = g.rows + 1;
@@ -133,6 +142,7 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   edge_obj_c_.assign(n, max_objects);
   edge_obj_r_.assign(n, max_objects);
   stiff_.assign(static_cast<std::size_t>(eyes_) * window_ * nq_, 1.0f);
+  content_boost_.assign(2 * static_cast<std::size_t>(window_), 1.0f);
   anchor_x_.assign(static_cast<std::size_t>(eyes_) * nv_, 0.0);
   anchor_y_.assign(static_cast<std::size_t>(nv_), 0.0);
   crop_off_.assign(window_, 0.0);
@@ -226,7 +236,7 @@ void WarpSolver::uniform_start(int f_begin) {
 // their representative edges (Eq. 2), the stencil weights (Eq. 3-6), the
 // linear term, and the eliminated unknowns (clarification 2).
 void WarpSolver::assemble(const GridSignificance* const* sig) {
-  const double alpha = s_.alpha, kmax = s_.k_max;
+  const double alpha = s_.alpha, kmax = s_.k_max, beta = s_.boundary_weight_scale;
   const int dummy = static_cast<int>(objects_.size()) - 1;
   const int ev = eyes_ * nv_;
   const bool fixed_mode = s_.mode == WarpSolverSettings::Mode::kFixed;
@@ -440,9 +450,11 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
                 hard_[n] |= kHardStructural;
                 fixed_val_[n] = target;
               } else {
-                extra_[n] += lambda;
-                b_[n] += lambda * target;
-                lambda_[n] += lambda;
+                // Eq. 6 scaled by beta (settings: the unit balance with Eq. 2).
+                const double wb = beta * lambda * content_boost_[static_cast<std::size_t>(f) * 2 + (c == 0 ? 0 : 1)];
+                extra_[n] += wb;
+                b_[n] += wb * target;
+                lambda_[n] += wb;
                 lambda_target_[n] = target;
               }
             }
@@ -459,9 +471,11 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
                 hard_[m] |= kHardStructural;
                 fixed_val_[m] = target;
               } else {
-                extra_[m] += lambda;
-                b_[m] += lambda * target;
-                lambda_[m] += lambda;
+                // Eq. 6 scaled by beta (settings: the unit balance with Eq. 2).
+                const double wb = beta * lambda * content_boost_[static_cast<std::size_t>(f) * 2 + (r == 0 ? 0 : 1)];
+                extra_[m] += wb;
+                b_[m] += wb * target;
+                lambda_[m] += wb;
                 lambda_target_[m] = target;
               }
             }
@@ -762,6 +776,7 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   }
   std::fill(hard_.begin(), hard_.end(), uint8_t{0});
   std::fill(stiff_.begin(), stiff_.end(), 1.0f);
+  std::fill(content_boost_.begin(), content_boost_.end(), 1.0f);
   int total = 0;
   bool ok = false, nan = false;
   const char* reason = "coverage";
@@ -779,9 +794,11 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
       reason = "no convergence";
       break;
     }
-    const int clamped = enforce_coverage();
+    int content = 0;
+    const int clamped = enforce_coverage(sig, &content);
     if (clamped > 0) {
       report->coverage_repairs += clamped;
+      report->content_clamps += content;
       continue;
     }
     smooth_and_snap();
@@ -839,7 +856,18 @@ void WarpSolver::make_fallback(const char* reason, WindowReport* report) {
 
 // Clarification 3, active set: a floating boundary vertex inside the crop is
 // held at the crop edge (eliminated) in the next round.
-int WarpSolver::enforce_coverage() {
+//
+// Section III-C: "warping with content-aware boundary constraints maintains
+// high-significance contents within the critical region". Eq. 8 alone does not
+// guarantee it: at the default beta a boundary vertex 40 px (640 scale) from
+// significant content weighs only ~8.6 beta, and the low-significance gap
+// between content and edge is squeezed while the edge floats, so content can
+// end up past the crop. So this is an active set too: when a vertex of a
+// significant quad (w >= T_s = 0.5, either eye) of frame f lies more than
+// kContentTol past a crop edge, the floating boundary on that side of frame f
+// (both eyes) is held at the crop edge, which is the fixed-boundary warp there.
+int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* content_clamps) {
+  *content_clamps = 0;
   if (s_.mode == WarpSolverSettings::Mode::kFixed) return 0;
   int count = 0;
   auto clamp = [&](int i, bool low_side) {
@@ -863,6 +891,52 @@ int WarpSolver::enforce_coverage() {
       for (int c = 0; c < nc_; ++c) {
         clamp(y_index(f, c), true);
         clamp(y_index(f, (nr_ - 1) * nc_ + c), false);
+      }
+    }
+  }
+  // Significant content past the crop: clamp that side of the frame.
+  for (int f = 0; f < frames_; ++f) {
+    bool past_lo = false, past_hi = false;
+    for (int e = 0; e < eyes_; ++e) {
+      const GridSignificance& gs = *sig[f * eyes_ + e];
+      for (int r = 0; r + 1 < nr_; ++r)
+        for (int c = 0; c + 1 < nc_; ++c) {
+          if (gs.quad_significance[r * (nc_ - 1) + c] < kSignificant) continue;
+          for (int k = 0; k < 4; ++k) {
+            const int v = (r + (k >> 1)) * nc_ + c + (k & 1);
+            const double p = horizontal_ ? u_[x_index(f, e, v)] : u_[y_index(f, v)];
+            past_lo |= p < edge_lo_ - kContentTol;
+            past_hi |= p > edge_hi_ + kContentTol;
+          }
+        }
+    }
+    for (int side = 0; side < 2; ++side) {
+      if (!(side == 0 ? past_lo : past_hi)) continue;
+      // First stiffen that side's Eq. 6 weights (x kContentBoost per round),
+      // so the boundary track retracts smoothly through the window; a hard
+      // clamp at once forces it back within a frame or two, faster than the
+      // top and bottom rows (k_max z-edges) follow, and folds the corner quads.
+      float& boost = content_boost_[static_cast<std::size_t>(f) * 2 + side];
+      if (boost < kContentBoostMax) {
+        boost *= kContentBoost;
+        ++count;
+        ++*content_clamps;
+        continue;
+      }
+      const double edge = side == 0 ? edge_lo_ : edge_hi_;
+      auto hold = [&](int i) {
+        if (hard_[i]) return;
+        hard_[i] |= kHardClamp;
+        fixed_val_[i] = edge;
+        u_[i] = edge;
+        ++count;
+        ++*content_clamps;
+      };
+      if (horizontal_) {
+        for (int e = 0; e < eyes_; ++e)
+          for (int r = 0; r < nr_; ++r) hold(x_index(f, e, r * nc_ + (side == 0 ? 0 : nc_ - 1)));
+      } else {
+        for (int c = 0; c < nc_; ++c) hold(y_index(f, (side == 0 ? 0 : nr_ - 1) * nc_ + c));
       }
     }
   }

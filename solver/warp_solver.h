@@ -35,7 +35,7 @@ struct WarpSolverSettings {
   // that of the uniform scale (the cold start), D = diag A, over the free
   // unknowns, falls below tolerance.
   // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md).
-  double tolerance = 3e-4;
+  double tolerance = 5e-5;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
   bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
   bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
@@ -46,6 +46,29 @@ struct WarpSolverSettings {
   // the source size to the target size on the shrunk axis; a target-size crop
   // placed by significance is then cut out of it (docs/SOLVER.md).
   double fixed_warp_fraction = 0.5;
+  // beta: every finite Eq. 6 weight enters the energy as beta * lambda (hard
+  // ones, kHardBoundary or lambda >= 1e8, stay eliminated; the 1e8 test is on
+  // the unscaled lambda). Units: Eq. 8's lambda tends to 1 far from content
+  // and Eq. 6 charges it once per boundary vertex for that vertex's whole
+  // displacement (px^2); Eq. 2 charges w in [0.1, 1] per edge for the change
+  // of that edge (px^2). Floating a boundary vertex by d spreads over the
+  // ~cols edges of its row (~d/cols each), so the interior resists it with a
+  // stiffness of only k ~ w alpha / cols (~1.6e-3 for a w = 0.1 background at
+  // 32 columns; measured 1.0e-3) against lambda ~ 1.1 for Eq. 6: at beta = 1
+  // the boundary floats ~0.2 px and the method is "fixed". The far boundary
+  // takes the share f ~ k / (k + beta lambda) of the width change; 4e-4 gives
+  // f ~ 0.7 (~112 px of 160 for 640->480 with content at the other edge) and
+  // the salient object keeps its aspect within 1.7% (the test's bound is 2%;
+  // 1e-3 floats less and squeezes it ~3%). Smaller beta floats more, but
+  // content arriving at a far-floated edge then forces a retraction that
+  // folds the corner quads (a linear fallback, random scene seed 4). Near
+  // content lambda(d) grows fast (185 at d = 20 px, 4e5 at 10 px), so those
+  // vertices still hold; content further away is kept in the crop by an
+  // active set (docs/SOLVER.md). Dimensionless and resolution-free (both terms are px^2), but
+  // k scales with 1/cols of the floating axis: tuned for the grid of
+  // ALGORITHM.md (about 32 x 18 cells). docs/SOLVER.md, "Boundary weight
+  // scale (beta)", has the measurements.
+  double boundary_weight_scale = 4e-4;
 };
 
 struct WindowReport {
@@ -56,6 +79,10 @@ struct WindowReport {
   double relative_residual = 0;     // of the last round, the stopping measure above
   int fold_repairs = 0;             // rounds that stiffened folded quads
   int coverage_repairs = 0;         // boundary vertices clamped to the crop edge (clarification 3)
+  // Rounds x sides where significant content (w >= T_s) had left the crop
+  // (Section III-C's promise): that side's Eq. 6 weights were raised (x30 per
+  // round, then a clamp to the edge). Included in coverage_repairs.
+  int content_clamps = 0;
   double error_px = 0;              // with check: max vertex distance to the converged solution
   double solve_ms = 0;
 };
@@ -131,7 +158,7 @@ class WarpSolver {
   void apply_local(const double* u, double* out) const;
   void apply_objects(const double* u, double* out) const;
   void apply_masked(const double* u, double* out) const;
-  int enforce_coverage();
+  int enforce_coverage(const GridSignificance* const* sig, int* content_clamps);
   int find_folds();
   void smooth_and_snap();
   void place_fixed_crops(const GridSignificance* const* sig);
@@ -165,6 +192,7 @@ class WarpSolver {
   std::vector<uint8_t> hard_;     // eliminated: hard boundary, fixed pair, clamp
   std::vector<double> fixed_val_;  // value of eliminated nodes
   std::vector<float> stiff_;       // per (frame, eye, quad) fold-repair multiplier
+  std::vector<float> content_boost_;  // per (frame, low/high side): Eq. 6 multiplier while content is past the crop
 
   // Objects of the window (Eq. 2).
   struct Object {

@@ -201,7 +201,10 @@ TEST(Solver, IdentityTargetGivesZeroEnergyAndTheIdentityMesh) {
   ASSERT_TRUE(solver.open(s).is_ok());
   WarpMesh mesh;
   auto reps = run_clip(solver, s, clip, 46, [&](int, WarpSolver& sv, int f) {
-    EXPECT_NEAR(sv.energy(sv.solution()), 0.0, 1e-6);
+    // u'Au - 2b'u + c0 cancels terms of ~1e10 (the anchor's k_max x^2): the
+    // rounding is a few 1e-6 (the bound was 1e-6, which held only by luck of
+    // the old Eq. 6 weights; beta changes their bits).
+    EXPECT_NEAR(sv.energy(sv.solution()), 0.0, 2e-5);
     for (int e = 0; e < 2; ++e) {
       sv.get_mesh(f, e, &mesh);
       for (std::size_t i = 0; i < mesh.source.size(); ++i) {
@@ -239,9 +242,10 @@ TEST(Solver, RigidObjectOnPlainBackgroundKeepsItsAspect) {
     SyntheticScene scene;
     scene.grid = s.grid;
     scene.objects.push_back(SyntheticObject{320, 180, 70, 70, 0.5, 0.0, 1.0f, 7});
-    // Plain background: no object, (almost) no significance. With a
-    // background object of w = 0.1 the energy squeezes the object by ~8%
-    // (docs/SOLVER.md, "Findings").
+    // Plain background: no object, (almost) no significance, so the 1%
+    // bound holds whatever the boundaries do. (With a w = 0.1 background the
+    // squeeze left over after the boundaries float is shared by significance:
+    // see BoundariesFloatClearlyAtTheDefaultScale for that fixture.)
     scene.background_id = -1;
     scene.background_w = 0.001f;
     Clip clip = make_clip(scene, 30);
@@ -288,10 +292,168 @@ TEST(Solver, SalientContentAtOneEdgeHoldsThatBoundaryAndFloatsTheOther) {
         }
       }
     });
-    // The floating side moved outward (its content is cropped away). With
-    // Eq. 8's lambda -> 1 far from content the move is small (docs/SOLVER.md).
-    EXPECT_GT(float_sum / count, 0.05) << (at_left ? "left" : "right");
+    // The floating side moved outward (its content is cropped away). Before
+    // boundary_weight_scale (beta = 1) the move was ~0.2 px and this bound
+    // was 0.05 px; at the default beta it must be a clear share of the 160 px
+    // width change (docs/SOLVER.md, "Boundary weight scale").
+    EXPECT_GT(float_sum / count, 40.0) << (at_left ? "left" : "right");
   }
+}
+
+// The realistic fixture of the lead's decision on beta (docs/SOLVER.md,
+// "Boundary weight scale"): one salient object (w = 1) at one edge, a w = 0.1
+// background, Eq. 8 weights from the distance to the content. The boundary at
+// the content stays at the crop edge; the other floats outward by at least
+// 25% of the width change (40 px of 640 -> 480); the object keeps its aspect
+// within 2%; coverage and no-fold on every frame.
+TEST(Solver, BoundariesFloatClearlyAtTheDefaultScale) {
+  for (bool at_left : {true, false}) {
+    WarpSolverSettings s = default_settings();
+    SyntheticScene scene;
+    scene.grid = s.grid;
+    scene.objects.push_back(SyntheticObject{at_left ? 60.0 : 580.0, 180, 90, 120, 0, 0, 1.0f, 3});
+    scene.background_w = 0.1f;
+    Clip clip = make_clip(scene, 46);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    double float_min = 1e9, worst_aspect = 0;
+    auto reps = run_clip(solver, s, clip, 46, [&](int frame, WarpSolver& sv, int f) {
+      for (int e = 0; e < 2; ++e) {
+        sv.get_mesh(f, e, &mesh);
+        expect_covered_and_unfolded(mesh, 480, 360);
+        for (int r = 0; r <= mesh.rows; ++r) {
+          // Held: on the crop edge (the rows outside the ellipse are soft
+          // with lambda of 10^2..10^4 and may sit a few millipixels outward).
+          const float held = mesh.output[mesh.vertex_index(at_left ? 0 : mesh.cols, r)].x;
+          EXPECT_NEAR(held, at_left ? 0.0f : 480.0f, 0.05f);
+          const float x = mesh.output[mesh.vertex_index(at_left ? mesh.cols : 0, r)].x;
+          float_min = std::min(float_min, at_left ? x - 480.0 : -double(x));
+        }
+        worst_aspect = std::max(worst_aspect, std::abs(aspect_change(mesh, clip.sig[frame * 2 + e], 3) - 1));
+      }
+    });
+    for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << r.fallback_reason;
+    EXPECT_GE(float_min, 40.0) << (at_left ? "left" : "right");
+    EXPECT_LE(worst_aspect, 0.02) << (at_left ? "left" : "right");
+  }
+}
+
+// Salient content at both edges: both boundaries are hard (inside the Eq. 7
+// ellipse), so the method degrades to a warp inside the crop, whatever beta;
+// spread content (random scenes) floats both sides outward without ever
+// cropping significant content.
+TEST(Solver, ContentAtBothEdgesOrSpreadDegradesToAWarpInsideTheCrop) {
+  WarpSolverSettings s = default_settings();
+  SyntheticScene both;
+  both.grid = s.grid;
+  both.objects.push_back(SyntheticObject{60, 180, 90, 120, 0, 0, 1.0f, 3});
+  both.objects.push_back(SyntheticObject{580, 180, 90, 120, 0, 0, 1.0f, 5});
+  both.background_w = 0.1f;
+  for (int k = 0; k < 3; ++k) {
+    const SyntheticScene scene = k == 0 ? both : random_synthetic_scene(s.grid, 40 + k, 5);
+    Clip clip = make_clip(scene, 38);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh mesh;
+    auto reps = run_clip(solver, s, clip, 38, [&](int frame, WarpSolver& sv, int f) {
+      for (int e = 0; e < 2; ++e) {
+        sv.get_mesh(f, e, &mesh);
+        expect_covered_and_unfolded(mesh, 480, 360);
+        if (k == 0)
+          for (int r = 0; r <= mesh.rows; ++r) {
+            EXPECT_EQ(mesh.output[mesh.vertex_index(0, r)].x, 0.0f);
+            EXPECT_EQ(mesh.output[mesh.vertex_index(mesh.cols, r)].x, 480.0f);
+          }
+        // Significant quads (w >= T_s) stay inside the crop.
+        const GridSignificance& g = clip.sig[frame * 2 + e];
+        for (int r = 0; r < mesh.rows; ++r)
+          for (int c = 0; c < mesh.cols; ++c) {
+            if (g.quad_significance[r * mesh.cols + c] < 0.5f) continue;
+            for (int dc = 0; dc < 2; ++dc)
+              for (int dr = 0; dr < 2; ++dr) {
+                const float x = mesh.output[mesh.vertex_index(c + dc, r + dr)].x;
+                EXPECT_GE(x, -0.5f) << "scene " << k;
+                EXPECT_LE(x, 480.5f) << "scene " << k;
+              }
+          }
+      }
+    });
+    for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << r.fallback_reason;
+  }
+}
+
+// The lead's fix in assemble(): an object whose only quad loses every edge to
+// more significant neighbours owns no edge (rep_x = -1) and must be skipped
+// (it overflowed the buffers, found by ASan with short scene-end windows).
+// Same fixture as above plus such an orphan; the runtime's window pattern:
+// full windows, a short final window (frames < window, stereo), a scene cut
+// with a short cold window, then begin_scene().
+TEST(Solver, OrphanObjectAndShortFinalWindows) {
+  WarpSolverSettings s = default_settings();
+  SyntheticScene scene;
+  scene.grid = s.grid;
+  scene.objects.push_back(SyntheticObject{60, 180, 90, 120, 0, 0, 1.0f, 3});
+  scene.background_w = 0.1f;
+  const int frames = 41;  // windows of 30, 30, then a final one of 25
+  Clip clip = make_clip(scene, frames);
+  const int cols = s.grid.cols, oc = 20, orow = 9;
+  for (GridSignificance& g : clip.sig) {
+    for (auto [dc, dr] : {std::pair{-1, 0}, {1, 0}, {0, -1}, {0, 1}}) {
+      g.quad_object[(orow + dr) * cols + oc + dc] = 50;
+      g.quad_significance[(orow + dr) * cols + oc + dc] = 0.9f;
+    }
+    g.quad_object[orow * cols + oc] = 51;
+    g.quad_significance[orow * cols + oc] = 0.4f;
+  }
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WarpMesh mesh;
+  int emitted = 0;
+  bool checked = false;
+  auto reps = run_clip(solver, s, clip, frames, [&](int frame, WarpSolver& sv, int f) {
+    for (int e = 0; e < 2; ++e) {
+      sv.get_mesh(f, e, &mesh);
+      expect_covered_and_unfolded(mesh, 480, 360);
+    }
+    ++emitted;
+    if (frame == 16 && f == 0) {
+      // The short final window (25 frames) with the orphan: the operator
+      // still matches its assembled reference.
+      checked = true;
+      Eigen::SparseMatrix<double> a;
+      Eigen::VectorXd b;
+      double c0;
+      sv.build_reference(&a, &b, &c0);
+      const int n = sv.vector_length();
+      std::mt19937 rng(3);
+      std::uniform_real_distribution<double> u(-10, 10);
+      Eigen::VectorXd x(n);
+      for (int i = 0; i < n; ++i) x[i] = sv.free_mask()[i] != 0 ? u(rng) : 0.0;
+      std::vector<double> fast(n);
+      sv.apply_operator(x.data(), fast.data());
+      const Eigen::VectorXd ref = a * x;
+      const double scale = ref.cwiseAbs().maxCoeff();
+      for (int i = 0; i < n; ++i) ASSERT_NEAR(fast[i], ref[i], 1e-11 * scale) << "row " << i;
+    }
+  });
+  EXPECT_TRUE(checked);
+  EXPECT_EQ(emitted, frames);
+  ASSERT_EQ(reps.size(), 3u);
+  for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << r.fallback_reason;
+  // A scene cut: a short cold window of 13 frames, emitted whole, then a new scene.
+  solver.begin_scene();
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(5), 13, &rep).is_ok());
+  EXPECT_FALSE(rep.fallback) << rep.fallback_reason;
+  for (int f = 0; f < 13; ++f)
+    for (int e = 0; e < 2; ++e) {
+      solver.get_mesh(f, e, &mesh);
+      expect_covered_and_unfolded(mesh, 480, 360);
+    }
+  solver.begin_scene();
+  ASSERT_TRUE(solver.solve(clip.at(0), 1, &rep).is_ok());  // a one-frame scene
+  EXPECT_FALSE(rep.fallback) << rep.fallback_reason;
 }
 
 TEST(Solver, WeakBoundaryFloatsFarOutward) {
@@ -462,6 +624,9 @@ TEST(Solver, BadSettingsAndArgumentsAreRejected) {
   EXPECT_EQ(solver.open(s).code(), StatusCode::kInvalidArgument);
   s = default_settings();
   s.eyes = 3;
+  EXPECT_EQ(solver.open(s).code(), StatusCode::kInvalidArgument);
+  s = default_settings();
+  s.boundary_weight_scale = 0;  // would leave an empty frame without an x anchor
   EXPECT_EQ(solver.open(s).code(), StatusCode::kInvalidArgument);
   s = default_settings();
   ASSERT_TRUE(solver.open(s).is_ok());
