@@ -104,7 +104,8 @@ Status run_file_pipeline(const CommandLine& cl) {
   if (cl.aspect_w > 0) SR_RETURN_IF_ERROR(target_size_from_aspect(source_eye.display, cl.aspect_w, cl.aspect_h, &target));
   const std::optional<Method> method = parse_method(cl.method);
   if (!method)
-    return invalid_argument("unknown --method '" + cl.method + "' (floating, fixed, linear, crop, letterbox)");
+    return invalid_argument("unknown --method '" + cl.method +
+                            "' (floating, fixed, linear, crop, letterbox, nonlinear, widezoom)");
 
   RetargetSettings settings;
   settings.eyes = two_files || layout != StereoLayout::kMono ? 2 : 1;

@@ -1,6 +1,7 @@
 #include "runtime/methods.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <string>
 
@@ -12,6 +13,8 @@ std::optional<Method> parse_method(std::string_view name) {
   if (name == "letterbox") return Method::kLetterbox;
   if (name == "floating") return Method::kFloating;
   if (name == "fixed") return Method::kFixed;
+  if (name == "nonlinear") return Method::kNonlinear;
+  if (name == "widezoom") return Method::kWidezoom;
   return std::nullopt;
 }
 
@@ -22,6 +25,8 @@ const char* method_name(Method method) {
     case Method::kLetterbox: return "letterbox";
     case Method::kFloating: return "floating";
     case Method::kFixed: return "fixed";
+    case Method::kNonlinear: return "nonlinear";
+    case Method::kWidezoom: return "widezoom";
   }
   return "linear";
 }
@@ -65,6 +70,14 @@ Status target_size_from_aspect(Size source_display, int aspect_w, int aspect_h, 
   return Status::ok();
 }
 
+double nonlinear_axis_map(double x, double length, double target_length) {
+  const double r = target_length / length;
+  const double a = std::min(1.0 / r, kNonlinearMaxCentreGain);
+  const double half = length / 2, target_half = target_length / 2;
+  const double u = (x - half) / half;
+  return target_half + target_half * (a * u + (1 - a) * u * u * u);
+}
+
 void make_baseline_mesh(Method method, Size source_display, Size target_display, WarpMesh* mesh) {
   set_regular_source_grid(source_display, mesh);
   const double w = source_display.width, h = source_display.height;
@@ -92,6 +105,36 @@ void make_baseline_mesh(Method method, Size source_display, Size target_display,
       for (std::size_t i = 0; i < mesh->source.size(); ++i)
         mesh->output[i] = Vec2f{static_cast<float>(s * mesh->source[i].x + ox),
                                 static_cast<float>(s * mesh->source[i].y + oy)};
+      return;
+    }
+    case Method::kNonlinear: {
+      // Content-blind but kind to the centre: the middle keeps its proportions
+      // (scale r a ~ 1) and the edges take the squeeze. A narrower target
+      // (sx < sy) bends x, a wider one bends y; the other axis is linear.
+      const bool bend_x = sx < sy;
+      for (std::size_t i = 0; i < mesh->source.size(); ++i) {
+        const double x = mesh->source[i].x, y = mesh->source[i].y;
+        mesh->output[i] = bend_x ? Vec2f{static_cast<float>(nonlinear_axis_map(x, w, tw)), static_cast<float>(y * th / h)}
+                                 : Vec2f{static_cast<float>(x * tw / w), static_cast<float>(nonlinear_axis_map(y, h, th))};
+      }
+      return;
+    }
+    case Method::kWidezoom: {
+      // Half of the aspect change in the log domain each: scale factors
+      // multiply, so crop sqrt(r) and stretch sqrt(r) give r. The kept axis
+      // fills the target; the shrunk one is stretched by its kept-axis scale
+      // times sqrt(r) and its centre is cropped to the target.
+      if (sx < sy) {
+        const double r = sx / sy, k = sy * std::sqrt(r);
+        for (std::size_t i = 0; i < mesh->source.size(); ++i)
+          mesh->output[i] = Vec2f{static_cast<float>(mesh->source[i].x * k), static_cast<float>(mesh->source[i].y * th / h)};
+        mesh->crop.x = static_cast<float>((k * w - tw) / 2);
+      } else {
+        const double r = sy / sx, k = sx * std::sqrt(r);
+        for (std::size_t i = 0; i < mesh->source.size(); ++i)
+          mesh->output[i] = Vec2f{static_cast<float>(mesh->source[i].x * tw / w), static_cast<float>(mesh->source[i].y * k)};
+        mesh->crop.y = static_cast<float>((k * h - th) / 2);
+      }
       return;
     }
     case Method::kLinear:

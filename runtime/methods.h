@@ -18,13 +18,14 @@ enum class Method {
   kLetterbox,  // uniform scale to fit inside the target, black bars
   kFloating,   // the paper: volumetric warp with floating boundaries (solver/)
   kFixed,      // the foil: hard-boundary warp, then a significance-placed crop
-  // Open for kNonlinear and kWidezoom (the evaluation issue).
+  kNonlinear,  // Kodi's "Stretch 16:9 Nonlinear": scale ~1 at the centre, squeezing more towards the edges
+  kWidezoom,   // Kodi's "Wide Zoom": half of the aspect change by a centred crop, half by a linear stretch
 };
 
 // True for the methods that need the significance stage and the solver.
 inline bool is_warp_method(Method m) { return m == Method::kFloating || m == Method::kFixed; }
 
-// "linear", "crop", "letterbox", "floating", "fixed".
+// "linear", "crop", "letterbox", "floating", "fixed", "nonlinear", "widezoom".
 std::optional<Method> parse_method(std::string_view name);
 const char* method_name(Method method);
 
@@ -44,7 +45,26 @@ Status target_size_from_aspect(Size source_display, int aspect_w, int aspect_h, 
 // method uses the same grid) with the baseline warp `method` from an eye of
 // `source_display` to one of `target_display`: mesh.source is the regular
 // grid over the source, mesh.output and mesh.crop as described per method in
-// methods.cpp. `method` must be kLinear, kCrop or kLetterbox.
+// methods.cpp. `method` must be kLinear, kCrop, kLetterbox, kNonlinear or
+// kWidezoom. The last two are separable, so the grid mesh carries them exactly
+// at its vertices (and piecewise linearly in between).
+//
+// kNonlinear: along the shrunk axis (x for a narrower target, y for a wider
+// one), with u = (x - W/2) / (W/2) in [-1, 1] and r = W'/W,
+//   x' = W'/2 + (W'/2) * (a u + (1 - a) u^3),  a = min(1 / r, kNonlinearMaxCentreGain),
+// so the edges stay on 0 and W', the centre scale is dx'/dx = r a (1 when
+// 1/r <= 1.4, e.g. 16:9 -> 4:3 and 16:9 -> 21:9), the edge scale r (3 - 2a),
+// and dx'/du > 0 (monotone) since a < 1.5. The other axis scales linearly.
+// kWidezoom: with the aspect change r = (W'/H') / (W/H) < 1 (narrower) the
+// height fills (s = H'/H), x is scaled by s sqrt(r) and the centre W' of it is
+// kept: crop factor sqrt(r) times stretch factor sqrt(r) = r. A wider target
+// (r > 1) does the same on y with 1/r.
 void make_baseline_mesh(Method method, Size source_display, Size target_display, WarpMesh* mesh);
+
+// The largest centre gain a of kNonlinear (1.5 would make the edge scale 0).
+inline constexpr double kNonlinearMaxCentreGain = 1.4;
+// kNonlinear's profile on one axis: source coordinate `x` of an axis of
+// `length` to the output axis of `target_length` (see above).
+double nonlinear_axis_map(double x, double length, double target_length);
 
 }  // namespace sr

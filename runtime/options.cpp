@@ -97,7 +97,7 @@ bool parse_size(const std::string& text, Size* size) {
 
 const char* usage_text() {
   return "usage: stereoretarget -i IN [-i IN_RIGHT] [--in-layout auto|sbs|sbs-half|tab|tab-half|mono]\n"
-         "                      (--aspect W:H | --size WxH) [--method floating|fixed|linear|crop|letterbox]\n"
+         "                      (--aspect W:H | --size WxH) [--method floating|fixed|linear|crop|letterbox|nonlinear|widezoom]\n"
          "                      [--out-layout same|sbs|sbs-half|tab|tab-half|left|right|anaglyph|anaglyph-dubois]\n"
          "                      -o OUT [--threads N] [--crf N] [--stats-json FILE] [--export-warp FILE]\n"
          "                      [--record FILE] [--verify FILE] [--quiet]\n"

@@ -15,3 +15,4 @@ target_link_libraries(stereoretarget PRIVATE sr_runtime sr_alloc_hooks)
 # also builds it against the installed package (tests/test_install.cpp).
 add_executable(embed_example embed_example.c)
 target_link_libraries(embed_example PRIVATE sr_shared)
+add_subdirectory(eval)
