@@ -17,7 +17,8 @@ foreach(source ${SR_TEST_SOURCES})
   endif()
   target_compile_definitions(${name} PRIVATE
     SR_BIN_DIR="${CMAKE_BINARY_DIR}/bin" SR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    SR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/stereo")
+    SR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/stereo"
+    SR_SANITIZED=$<BOOL:${SR_SANITIZE}>)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(${name} stereoretarget stereoretarget-sample)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

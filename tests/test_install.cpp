@@ -11,6 +11,9 @@ namespace sr {
 namespace {
 
 const std::string kBuildDir = std::string(SR_BIN_DIR) + "/..";
+// A sanitizer build installs a library that needs the sanitizer runtime: the
+// consumer links it too.
+const std::string kSanitizeFlags = SR_SANITIZED ? "-fsanitize=address,undefined" : "";
 
 TEST(Install, ExampleBuildsAgainstTheInstalledPackage) {
   const std::string dir = test::scratch_dir();
@@ -23,7 +26,7 @@ TEST(Install, ExampleBuildsAgainstTheInstalledPackage) {
   // CMake package.
   r = test::run("cmake -S " + std::string(SR_SOURCE_DIR) + "/tests/install_consumer -B " + dir +
                 "/consumer -G Ninja -DCMAKE_PREFIX_PATH=" + prefix + " -DEXAMPLE_SOURCE=" + SR_SOURCE_DIR +
-                "/tools/embed_example.c && ninja -C " + dir + "/consumer");
+                "/tools/embed_example.c '-DCMAKE_C_FLAGS=" + kSanitizeFlags + "' && ninja -C " + dir + "/consumer");
   ASSERT_EQ(r.exit_code, 0) << r.stdout_text << r.stderr_text;
   r = test::run("LD_LIBRARY_PATH=" + prefix + "/lib " + dir + "/consumer/embed_example 12");
   ASSERT_EQ(r.exit_code, 0) << r.stdout_text << r.stderr_text;
@@ -32,7 +35,8 @@ TEST(Install, ExampleBuildsAgainstTheInstalledPackage) {
   const std::string cmake_output = r.stdout_text;
 
   // pkg-config.
-  r = test::run("PKG_CONFIG_PATH=" + prefix + "/lib/pkgconfig cc -o " + dir + "/example_pc " + SR_SOURCE_DIR +
+  r = test::run("PKG_CONFIG_PATH=" + prefix + "/lib/pkgconfig cc " + kSanitizeFlags + " -o " + dir + "/example_pc " +
+                SR_SOURCE_DIR +
                 "/tools/embed_example.c $(PKG_CONFIG_PATH=" + prefix +
                 "/lib/pkgconfig pkg-config --cflags --libs stereoretarget)");
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
