@@ -263,8 +263,10 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   }
   const double t1 = platform::monotonic_seconds();
   for (int e = 0; e < geometry_.eyes; ++e) {
+    // No fill per frame: open() left the eyes black and pixels no mesh covers
+    // (letterbox bars) are never written, so they stay black. A pixel a warp
+    // failed to cover keeps its last value and is counted in uncovered_pixels.
     RenderStats render_stats;
-    out_eye_[e].fill();
     SR_RETURN_IF_ERROR(renderers_[e].render(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display,
                                             *last_meshes_[e], out_eye_[e], &render_stats));
     stats_.uncovered_pixels += render_stats.uncovered_pixels;
