@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include "tests/test_support.h"
+
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
@@ -25,11 +27,7 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 namespace sr {
 namespace {
 
-void fill_random(Image420& image, std::mt19937& rng) {
-  for (int p = 0; p < Image420::kPlanes; ++p)
-    for (int r = 0; r < image.plane_height(p); ++r)
-      for (int c = 0; c < image.plane_width(p); ++c) image.row(p, r)[c] = static_cast<uint8_t>(rng());
-}
+using test::fill_random;
 
 // A regular grid over `source_display`, warped by output = scale * source +
 // offset, showing `crop`.

@@ -5,6 +5,8 @@
 // moves, and no allocation per frame.
 #include <gtest/gtest.h>
 
+#include "tests/test_support.h"
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -32,11 +34,7 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 namespace sr {
 namespace {
 
-void fill_random(Image420& image, std::mt19937& rng) {
-  for (int p = 0; p < Image420::kPlanes; ++p)
-    for (int r = 0; r < image.plane_height(p); ++r)
-      for (int c = 0; c < image.plane_width(p); ++c) image.row(p, r)[c] = static_cast<uint8_t>(rng());
-}
+using test::fill_random;
 
 // Smooth random content (sums of a few sinusoids) plus a little noise: a
 // more natural input than white noise for the reference comparison.

@@ -69,3 +69,11 @@ void write_text(const std::string& path, const std::string& text) {
   out << text;
 }
 }  // namespace sr::test
+
+namespace sr::test {
+void fill_random(Image420& image, std::mt19937& rng) {
+  for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int r = 0; r < image.plane_height(p); ++r)
+      for (int c = 0; c < image.plane_width(p); ++c) image.row(p, r)[c] = static_cast<uint8_t>(rng());
+}
+}  // namespace sr::test

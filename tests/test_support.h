@@ -1,7 +1,10 @@
 #pragma once
 // Shared helpers of the test programs: a scratch folder per test, running the
 // project's programs, and probing files with ffprobe.
+#include <random>
 #include <string>
+
+#include "runtime/image.h"
 
 namespace sr::test {
 
@@ -31,4 +34,9 @@ std::string read_file(const std::string& path);
 
 namespace sr::test {
 void write_text(const std::string& path, const std::string& text);
+}  // namespace sr::test
+
+namespace sr::test {
+// Every visible sample of every plane from `rng` (padding untouched).
+void fill_random(Image420& image, std::mt19937& rng);
 }  // namespace sr::test
