@@ -73,6 +73,7 @@ struct VideoReader::Impl {
   int64_t dropped_audio = 0;
 
   int64_t decode_errors = 0;
+  int64_t refitted_frames = 0;  // frames of another size than the first, fitted into it
   int64_t frames_decoded = 0;
   std::string first_error;  // first demux/decode error, reported if nothing decoded
   bool packet_pending = false;  // pkt holds a video packet the decoder refused (EAGAIN)
@@ -130,12 +131,9 @@ struct VideoReader::Impl {
 
   Status convert(Image420& out) {
     const AVFrame* f = frame;
-    if (f->width != info.size.width || f->height != info.size.height)
-      return unsupported("frame size changed mid-stream from " + std::to_string(info.size.width) + "x" +
-                         std::to_string(info.size.height) + " to " + std::to_string(f->width) + "x" +
-                         std::to_string(f->height) + " in '" + path + "'");
     const auto fmt = static_cast<AVPixelFormat>(f->format);
-    if (fmt == AV_PIX_FMT_YUV420P || fmt == AV_PIX_FMT_YUVJ420P) {
+    const bool same_size = f->width == info.size.width && f->height == info.size.height;
+    if (same_size && (fmt == AV_PIX_FMT_YUV420P || fmt == AV_PIX_FMT_YUVJ420P)) {
       // Already our layout: copy, bit exact.
       for (int p = 0; p < Image420::kPlanes; ++p) {
         const int w = out.plane_width(p), h = out.plane_height(p);
@@ -144,16 +142,34 @@ struct VideoReader::Impl {
       }
       return Status::ok();
     }
+    // Every pool downstream was sized for the stream's first frame size. A
+    // frame of another size is fitted into that size, its shape kept, with
+    // black bars (counted in refitted_frames), so memory stays fixed.
+    ImageRect fit{0, 0, out.width(), out.height()};
+    if (!same_size) {
+      if (f->width <= 0 || f->height <= 0) return invalid_argument("a frame of '" + path + "' has no size");
+      ++refitted_frames;
+      const int64_t w = f->width, h = f->height;
+      if (w * out.height() > h * out.width()) {  // wider: bars above and below
+        fit.height = static_cast<int>(std::max<int64_t>(2, (h * out.width() / w) & ~int64_t{1}));
+        fit.y = ((out.height() - fit.height) / 2) & ~1;
+      } else {
+        fit.width = static_cast<int>(std::max<int64_t>(2, (w * out.height() / h) & ~int64_t{1}));
+        fit.x = ((out.width() - fit.width) / 2) & ~1;
+      }
+      out.fill();
+    }
     const AVPixFmtDescriptor* desc = av_pix_fmt_desc_get(fmt);
     int flags = SWS_BICUBIC | SWS_ACCURATE_RND;
     // Chroma from full resolution RGB is more accurate than from pre-subsampled.
     if (desc && (desc->flags & AV_PIX_FMT_FLAG_RGB)) flags |= SWS_FULL_CHR_H_INP;
-    sws = sws_getCachedContext(sws, f->width, f->height, fmt, out.width(), out.height(), AV_PIX_FMT_YUV420P,
-                               flags, nullptr, nullptr, nullptr);
+    sws = sws_getCachedContext(sws, f->width, f->height, fmt, fit.width, fit.height, AV_PIX_FMT_YUV420P, flags,
+                               nullptr, nullptr, nullptr);
     if (!sws)
       return unsupported("cannot convert pixel format " + std::string(desc ? desc->name : "?") + " of '" + path +
                          "' to yuv420p");
-    uint8_t* dst[4] = {out.data(0), out.data(1), out.data(2), nullptr};
+    uint8_t* dst[4] = {out.row(0, fit.y) + fit.x, out.row(1, fit.y / 2) + fit.x / 2,
+                       out.row(2, fit.y / 2) + fit.x / 2, nullptr};
     int dst_stride[4] = {out.stride(0), out.stride(1), out.stride(2), 0};
     const int rows = sws_scale(sws, f->data, f->linesize, 0, f->height, dst, dst_stride);
     if (rows <= 0) return internal_error("swscale failed on a frame of '" + path + "'");
@@ -387,6 +403,7 @@ Status VideoReader::drain_audio() {
 int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio; }
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
+int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }
 
 void VideoReader::close() { impl_ = std::make_unique<Impl>(); }
 

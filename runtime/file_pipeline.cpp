@@ -1,6 +1,7 @@
 #include "runtime/file_pipeline.h"
 
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 
@@ -10,11 +11,13 @@ extern "C" {
 #include <nlohmann/json.hpp>
 
 #include "io/video_reader.h"
-#include "io/video_writer.h"
 #include "platform/alloc_counter.h"
+#include "platform/fault_injection.h"
 #include "platform/process_stats.h"
+#include "platform/stop_signal.h"
 #include "runtime/decode_stage.h"
 #include "runtime/frame_hash.h"
+#include "runtime/output_sink.h"
 #include "runtime/retargeter.h"
 #include "runtime/warp_export.h"
 
@@ -68,6 +71,33 @@ Status write_stats_json(const std::string& path, const nlohmann::json& stats) {
   return Status::ok();
 }
 
+// The display size of a packed frame: half packings are stored squeezed.
+Size packed_display_size(const OutputGeometry& g) {
+  switch (g.packing) {
+    case StereoLayout::kSbs:
+    case StereoLayout::kSbsHalf: return {2 * g.eye.display.width, g.eye.display.height};
+    case StereoLayout::kTab:
+    case StereoLayout::kTabHalf: return {g.eye.display.width, 2 * g.eye.display.height};
+    default: return g.eye.display;
+  }
+}
+
+// --aspect display: a window of a new shape retargets to that shape (the
+// target keeps the source's height when the window is wider, its width when
+// it is narrower). `wanted` holds a shape not yet applied: the retargeter
+// takes one change at a time.
+Status follow_display(OutputSink& sink, Size source_display, Size* wanted, Retargeter* retargeter) {
+  Size drawable;
+  if (sink.take_resize(&drawable)) *wanted = drawable;
+  if (wanted->width < 16 || wanted->height < 16) return Status::ok();  // none, or minimised
+  Size target;
+  SR_RETURN_IF_ERROR(target_size_from_aspect(source_display, wanted->width, wanted->height, &target));
+  const Status s = retargeter->change_target(target);
+  if (s.is_again()) return Status::ok();
+  *wanted = {};
+  return s;
+}
+
 }  // namespace
 
 Status run_file_pipeline(const CommandLine& cl) {
@@ -102,6 +132,9 @@ Status run_file_pipeline(const CommandLine& cl) {
   // --- target and method
   Size target = cl.size;
   if (cl.aspect_w > 0) SR_RETURN_IF_ERROR(target_size_from_aspect(source_eye.display, cl.aspect_w, cl.aspect_h, &target));
+  // --aspect display: the window opens at the source's shape; its drawable
+  // size, read once it is open, decides the first target.
+  if (cl.aspect_from_display) target = source_eye.display;
   const std::optional<Method> method = parse_method(cl.method);
   if (!method)
     return invalid_argument("unknown --method '" + cl.method +
@@ -125,18 +158,29 @@ Status run_file_pipeline(const CommandLine& cl) {
   const OutputGeometry& geometry = retargeter.output_geometry();
 
   // --- outputs
-  WriterSettings ws;
-  ws.path = cl.output;
-  ws.size = geometry.packed;
-  ws.frame_rate = info.frame_rate;
-  ws.time_base = info.time_base;
-  ws.layout = geometry.packing;
-  ws.crf = cl.crf;
-  ws.encode_threads = cl.threads;
-  ws.audio_copy = readers[0].audio_parameters();
-  ws.audio_copy_time_base = readers[0].audio_time_base();
-  VideoWriter writer;
-  SR_RETURN_IF_ERROR(writer.open(ws));
+  SinkSettings sink_settings;
+  sink_settings.frame_size = geometry.packed;
+  sink_settings.frame_display = packed_display_size(geometry);
+  sink_settings.layout = geometry.packing;
+  sink_settings.original_size = source_eye.stored;
+  sink_settings.original_display = source_eye.display;
+  sink_settings.frame_rate = info.frame_rate;
+  sink_settings.time_base = info.time_base;
+  sink_settings.audio = readers[0].audio_parameters();
+  sink_settings.audio_time_base = readers[0].audio_time_base();
+  sink_settings.encode_threads = cl.threads;
+  std::unique_ptr<OutputSink> sink;
+  SR_RETURN_IF_ERROR(open_output_sink(cl, sink_settings, &sink));
+  // Closes a sink that did not finish: a file's partial output is removed.
+  struct SinkGuard {
+    std::unique_ptr<OutputSink>* sink;
+    bool done = false;
+    ~SinkGuard() {
+      if (!done && *sink) (*sink)->abort();
+    }
+  } sink_guard{&sink};
+  Size shown_frame = geometry.packed;
+  Size display_wanted = cl.aspect_from_display ? sink->drawable_size() : Size{};
   WarpExporter exporter;
   if (!cl.export_warp.empty())
     SR_RETURN_IF_ERROR(exporter.open(cl.export_warp, cl.method, source_eye.display, geometry.eye.display,
@@ -174,7 +218,7 @@ Status run_file_pipeline(const CommandLine& cl) {
       const Status s = decode.next_audio_packet(audio_packet);
       if (s.is_again()) return Status::ok();
       SR_RETURN_IF_ERROR(s);
-      SR_RETURN_IF_ERROR(writer.write_audio_packet(audio_packet));
+      SR_RETURN_IF_ERROR(sink->write_audio_packet(audio_packet));
     }
   };
   auto drain_output = [&]() -> Status {
@@ -201,7 +245,12 @@ Status run_file_pipeline(const CommandLine& cl) {
           if (verifier.is_open()) SR_RETURN_IF_ERROR(verifier.check(h));
         }
       }
-      SR_RETURN_IF_ERROR(writer.write_video(*frame, pts));
+      if (!(geometry.packed == shown_frame)) {
+        // The target followed a resized window (--aspect display).
+        SR_RETURN_IF_ERROR(sink->set_frame_size(geometry.packed, packed_display_size(geometry)));
+        shown_frame = geometry.packed;
+      }
+      SR_RETURN_IF_ERROR(sink->write_video(*frame, retargeter.pulled_source(), pts));
       if (exporter.is_open()) {
         platform::ProjectScope scope;
         const WarpMesh* meshes[2] = {&retargeter.mesh(0), &retargeter.mesh(geometry.eyes - 1)};
@@ -209,12 +258,24 @@ Status run_file_pipeline(const CommandLine& cl) {
       }
       SR_RETURN_IF_ERROR(copy_audio());
       clock.output += platform::monotonic_seconds() - t0;
+      if (frames_out == platform::fault_plan().signal_after_frame) std::raise(platform::fault_plan().signal);
       ++frames_out;
       progress.update(frames_out, platform::monotonic_seconds() - start, false);
     }
   };
 
+  // Why the input loop ended before the input did: a signal, the user's quit
+  // key, or an error. The frames held are still drained and the output is
+  // finalised, so a file keeps everything written up to that point.
+  int stop_signal = 0;
+  bool user_quit = false;
+  Status loop_error;
+  auto run_input = [&]() -> Status {
   while (!input_done) {
+    if ((stop_signal = platform::stop_signal()) != 0) return Status::ok();
+    if ((user_quit = sink->quit_requested())) return Status::ok();
+    if (cl.aspect_from_display)
+      SR_RETURN_IF_ERROR(follow_display(*sink, source_eye.display, &display_wanted, &retargeter));
     Image420 *left = nullptr, *right = nullptr;
     Status s = retargeter.input_slot(&left, &right);
     if (s.is_again()) {
@@ -246,8 +307,38 @@ Status run_file_pipeline(const CommandLine& cl) {
     SR_RETURN_IF_ERROR(retargeter.commit_input(pts));
     SR_RETURN_IF_ERROR(drain_output());
   }
-  SR_RETURN_IF_ERROR(retargeter.flush());
-  SR_RETURN_IF_ERROR(drain_output());
+  return Status::ok();
+  };
+  loop_error = run_input();
+  if (!loop_error.is_ok() && frames_out == 0) return loop_error;
+  if (user_quit) {
+    // The viewer is gone: nothing held is worth showing.
+    decode.stop();
+    sink_guard.done = true;
+    return sink->close();
+  }
+  if (Status s = retargeter.flush(); !s.is_ok() && loop_error.is_ok()) loop_error = s;
+  if (loop_error.is_ok() || loop_error.code() != StatusCode::kIoError)
+    if (Status s = drain_output(); !s.is_ok() && loop_error.is_ok()) loop_error = s;
+  if (!loop_error.is_ok() || stop_signal != 0) {
+    // Keep what was written: finalise the output (a file gets its trailer
+    // and its final name), then report why the run ended early.
+    decode.stop();
+    std::string why = stop_signal != 0 ? std::string("interrupted by ") + platform::signal_name(stop_signal)
+                                       : loop_error.message();
+    const bool named_file = cl.output_kind == OutputKind::kFile && cl.output != "-";
+    if (frames_out == 0) {
+      // A container with no frame is not a playable file: leave none.
+      if (named_file) why += "; no frame was written, so there is no '" + cl.output + "'";
+    } else {
+      sink_guard.done = true;
+      const Status closed = sink->close();
+      if (named_file)
+        why += closed.is_ok() ? "; '" + cl.output + "' holds its first " + std::to_string(frames_out) + " frames"
+                              : "; could not finalise '" + cl.output + "': " + closed.message();
+    }
+    return Status(loop_error.is_ok() ? StatusCode::kAgain : loop_error.code(), why);
+  }
   // Steady state ends with the input; flushing the encoders may allocate.
   const int64_t steady_state_allocations = platform::alloc_counter_count();
   platform::alloc_counter_disarm();
@@ -261,12 +352,23 @@ Status run_file_pipeline(const CommandLine& cl) {
   if (decode.right_ended_first()) warn("the right input ended before the left one; stopped there");
   {
     const double t0 = platform::monotonic_seconds();
-    SR_RETURN_IF_ERROR(writer.close());
+    sink_guard.done = true;
+    SR_RETURN_IF_ERROR(sink->close());
     clock.output += platform::monotonic_seconds() - t0;
   }
   SR_RETURN_IF_ERROR(exporter.close());
   const double wall = platform::monotonic_seconds() - start;
   progress.update(frames_out, wall, true);
+  int64_t decode_errors = 0, refitted_frames = 0;
+  for (int i = 0; i < (two_files ? 2 : 1); ++i) {
+    decode_errors += readers[i].decode_errors();
+    refitted_frames += readers[i].refitted_frames();
+  }
+  if (decode_errors > 0)
+    warn(std::to_string(decode_errors) + " packets or frames failed to decode and were skipped (timestamps kept)");
+  if (refitted_frames > 0)
+    warn(std::to_string(refitted_frames) + " frames changed size mid-stream and were fitted into " +
+         size_text(info.size));
   if (readers[0].dropped_audio_packets() > 0)
     warn(std::to_string(readers[0].dropped_audio_packets()) + " audio packets were dropped");
 
@@ -290,6 +392,8 @@ Status run_file_pipeline(const CommandLine& cl) {
                       {"eye_size", {source_eye.display.width, source_eye.display.height}},
                       {"layout", two_files ? "two-files" : stereo_layout_name(layout)},
                       {"fps", info.frame_rate.to_double()},
+                      {"decode_errors", decode_errors},
+                      {"refitted_frames", refitted_frames},
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},
                        {"eye_size", {geometry.eye.display.width, geometry.eye.display.height}},
@@ -308,6 +412,8 @@ Status run_file_pipeline(const CommandLine& cl) {
                          {"iterations_max", rs.iterations_max},
                          {"residual_max", rs.residual_max},
                          {"fallback_windows", rs.fallback_windows},
+                         {"fallback_no_convergence", rs.nonconverged_windows},
+                         {"fallback_nan", rs.nan_windows},
                          {"fold_repairs", rs.fold_repairs},
                          {"coverage_repairs", rs.coverage_repairs}};
       if (cl.solver_check) stats["solver"]["error_px_max"] = rs.error_px_max;

@@ -103,7 +103,11 @@ const char* usage_text() {
          "                      [--record FILE] [--verify FILE] [--quiet]\n"
          "                      [--protect T0-T1:X,Y,W,H]... [--debug-dir DIR [--debug-every N]]\n"
          "                      [--solver-cold] [--solver-check] [--max-memory MiB]\n"
-         "  IN, OUT: a file, or - for standard input / yuv4mpeg on standard output.\n"
+         "                      [--fullscreen] [--v4l2-format yuyv|yuv420] [--no-pace]\n"
+         "  IN: a file, or - for standard input.\n"
+         "  OUT: a file (.mkv .mp4 .mov .nut .y4m .png), - for yuv4mpeg on standard output,\n"
+         "       display for a window (--aspect display follows its shape; keys: space pause,\n"
+         "       o original/retargeted, q quit), or v4l2:/dev/videoN for a v4l2loopback webcam.\n"
          "  --aspect and --size are per eye, in display geometry.\n";
 }
 
@@ -134,8 +138,13 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       }
     } else if (arg == "--aspect") {
       SR_RETURN_IF_ERROR(value(&v));
-      if (!parse_aspect(v, &cl.aspect_w, &cl.aspect_h))
-        return invalid_argument("malformed --aspect '" + v + "' (expected W:H, e.g. 4:3)");
+      if (v == "display") {
+        cl.aspect_from_display = true;
+        cl.aspect_w = cl.aspect_h = 0;
+      } else if (!parse_aspect(v, &cl.aspect_w, &cl.aspect_h))
+        return invalid_argument("malformed --aspect '" + v + "' (expected W:H, e.g. 4:3, or display)");
+      else
+        cl.aspect_from_display = false;
       have_aspect = true;
     } else if (arg == "--size") {
       SR_RETURN_IF_ERROR(value(&v));
@@ -152,8 +161,17 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       const auto l = parse_out_layout(v);
       if (!l) return invalid_argument("unknown --out-layout '" + v + "' (same, sbs, sbs-half, tab, tab-half, left, right, anaglyph, anaglyph-dubois)");
       cl.out_layout = *l;
+      cl.out_layout_given = true;
     } else if (arg == "-o") {
       SR_RETURN_IF_ERROR(value(&cl.output));
+    } else if (arg == "--v4l2-format") {
+      SR_RETURN_IF_ERROR(value(&cl.v4l2_format));
+      if (cl.v4l2_format != "yuyv" && cl.v4l2_format != "yuv420")
+        return invalid_argument("unknown --v4l2-format '" + cl.v4l2_format + "' (yuyv, yuv420)");
+    } else if (arg == "--fullscreen") {
+      cl.fullscreen = true;
+    } else if (arg == "--no-pace") {
+      cl.pace = false;
     } else if (arg == "--threads") {
       SR_RETURN_IF_ERROR(value(&v));
       if (!parse_positive_int(v, &cl.threads) || cl.threads > 64)
@@ -203,6 +221,18 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
   if (cl.inputs.empty()) return invalid_argument("no input: give -i IN");
   if (cl.output.empty()) return invalid_argument("no output: give -o OUT (a file, or - for standard output)");
   if (have_aspect == have_size) return invalid_argument("give exactly one of --aspect W:H and --size WxH");
+  if (cl.output == "display") {
+    cl.output_kind = OutputKind::kDisplay;
+  } else if (cl.output.rfind("v4l2:", 0) == 0) {
+    cl.output_kind = OutputKind::kV4l2;
+    cl.v4l2_device = cl.output.substr(5);
+    if (cl.v4l2_device.empty()) return invalid_argument("-o v4l2: needs a device, e.g. -o v4l2:/dev/video0");
+  }
+  if (cl.aspect_from_display && cl.output_kind != OutputKind::kDisplay)
+    return invalid_argument("--aspect display needs -o display");
+  if (cl.fullscreen && cl.output_kind != OutputKind::kDisplay) return invalid_argument("--fullscreen needs -o display");
+  // A monitor shows one picture: one eye unless another layout is asked for.
+  if (cl.output_kind == OutputKind::kDisplay && !cl.out_layout_given) cl.out_layout = OutLayout::kLeft;
   if (cl.inputs.size() == 2 && cl.in_layout && *cl.in_layout != StereoLayout::kMono)
     return invalid_argument("two inputs are the left and right eyes; --in-layout must be auto or mono");
   if (cl.inputs.size() == 2 && cl.inputs[0] == "-" && cl.inputs[1] == "-")

@@ -16,6 +16,10 @@ enum class OutLayout { kSame, kSbs, kSbsHalf, kTab, kTabHalf, kLeft, kRight, kAn
 std::optional<OutLayout> parse_out_layout(const std::string& name);
 const char* out_layout_name(OutLayout layout);
 
+// Where the frames go: a file or pipe (VideoWriter), an SDL window, or a
+// V4L2 output device (a v4l2loopback webcam).
+enum class OutputKind { kFile, kDisplay, kV4l2 };
+
 struct CommandLine {
   std::vector<std::string> inputs;           // one (packed or mono) or two (left, right)
   std::optional<StereoLayout> in_layout;     // empty = auto
@@ -24,7 +28,14 @@ struct CommandLine {
   Size size;                                 // per-eye display size
   std::string method = "linear";  // becomes "floating" once the warp is the default
   OutLayout out_layout = OutLayout::kSame;
-  std::string output;
+  bool out_layout_given = false;            // the display defaults to one eye unless asked
+  std::string output;                       // as given to -o
+  OutputKind output_kind = OutputKind::kFile;
+  std::string v4l2_device;                  // -o v4l2:/dev/videoN
+  std::string v4l2_format = "yuyv";         // --v4l2-format yuyv|yuv420
+  bool aspect_from_display = false;         // --aspect display (with -o display)
+  bool fullscreen = false;                  // --fullscreen (with -o display)
+  bool pace = true;                         // --no-pace: display/v4l2 frames as fast as they come
   int threads = 1;
   int crf = 18;
   std::string stats_json;

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <limits>
 
+#include "platform/fault_injection.h"
 #include "platform/process_stats.h"
 
 namespace sr {
@@ -61,45 +63,18 @@ Retargeter::~Retargeter() = default;
 Status Retargeter::open(const RetargetSettings& settings) {
   settings_ = settings;
   SR_RETURN_IF_ERROR(resolve_output_geometry(settings, &geometry_));
-  int cols = settings.grid_cols, rows = settings.grid_rows;
-  if (cols <= 0 || rows <= 0) default_grid(settings.source_eye.display, &cols, &rows);
   const bool warp = is_warp_method(settings.method);
-  GridSpec grid;
-  grid.cols = cols;
-  grid.rows = rows;
-  grid.source_width = settings.source_eye.display.width;
-  grid.source_height = settings.source_eye.display.height;
+  const GridSpec grid = grid_spec();
+  const int cols = grid.cols, rows = grid.rows;
+  change_pending_ = false;
+  generation_ = geometry_generation_ = 0;
+  last_source_ = nullptr;
 
   if (warp) {
     if (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window)
       return invalid_argument("the solver window needs 2 <= W and 1 <= S <= W, got W = " +
                               std::to_string(settings.window) + ", S = " + std::to_string(settings.stride));
-    AnalysisSettings as;
-    as.grid = grid;
-    as.eyes = settings.eyes;
-    as.stored_width = settings.source_eye.stored.width;
-    as.stored_height = settings.source_eye.stored.height;
-    as.target_width = settings.target_eye_display.width;
-    as.target_height = settings.target_eye_display.height;
-    as.analysis_long_side = settings.analysis_long_side;
-    as.protect = settings.protect;
-    as.frame_rate = settings.frame_rate;
-    analyzer_ = std::make_unique<SignificanceAnalyzer>();
-    SR_RETURN_IF_ERROR(analyzer_->open(as));
-
-    WarpSolverSettings ws;
-    ws.grid = grid;
-    ws.target_width = settings.target_eye_display.width;
-    ws.target_height = settings.target_eye_display.height;
-    ws.eyes = settings.eyes;
-    ws.window = settings.window;
-    ws.stride = settings.stride;
-    ws.mode = settings.method == Method::kFixed ? WarpSolverSettings::Mode::kFixed
-                                                : WarpSolverSettings::Mode::kFloating;
-    ws.cold_start = settings.solver_cold;
-    ws.check = settings.solver_check;
-    solver_ = std::make_unique<WarpSolver>();
-    SR_RETURN_IF_ERROR(solver_->open(ws));
+    SR_RETURN_IF_ERROR(open_warp_stages());
     window_significance_.assign(static_cast<std::size_t>(settings.window) * settings.eyes, nullptr);
     if (!settings.debug_dir.empty()) {
       std::error_code ec;
@@ -135,6 +110,50 @@ Status Retargeter::open(const RetargetSettings& settings) {
   return Status::ok();
 }
 
+GridSpec Retargeter::grid_spec() const {
+  int cols = settings_.grid_cols, rows = settings_.grid_rows;
+  if (cols <= 0 || rows <= 0) default_grid(settings_.source_eye.display, &cols, &rows);
+  GridSpec grid;
+  grid.cols = cols;
+  grid.rows = rows;
+  grid.source_width = settings_.source_eye.display.width;
+  grid.source_height = settings_.source_eye.display.height;
+  return grid;
+}
+
+// The analyzer and the solver depend on the target; a resize reopens them.
+Status Retargeter::open_warp_stages() {
+  const GridSpec grid = grid_spec();
+  AnalysisSettings as;
+  as.grid = grid;
+  as.eyes = settings_.eyes;
+  as.stored_width = settings_.source_eye.stored.width;
+  as.stored_height = settings_.source_eye.stored.height;
+  as.target_width = settings_.target_eye_display.width;
+  as.target_height = settings_.target_eye_display.height;
+  as.analysis_long_side = settings_.analysis_long_side;
+  as.protect = settings_.protect;
+  as.frame_rate = settings_.frame_rate;
+  analyzer_ = std::make_unique<SignificanceAnalyzer>();
+  SR_RETURN_IF_ERROR(analyzer_->open(as));
+
+  WarpSolverSettings ws;
+  ws.grid = grid;
+  ws.target_width = settings_.target_eye_display.width;
+  ws.target_height = settings_.target_eye_display.height;
+  ws.eyes = settings_.eyes;
+  ws.window = settings_.window;
+  ws.stride = settings_.stride;
+  ws.mode = settings_.method == Method::kFixed ? WarpSolverSettings::Mode::kFixed
+                                              : WarpSolverSettings::Mode::kFloating;
+  ws.cold_start = settings_.solver_cold;
+  if (platform::fault_plan().solver_iterations > 0) ws.max_iterations = platform::fault_plan().solver_iterations;
+  ws.check = settings_.solver_check;
+  solver_ = std::make_unique<WarpSolver>();
+  SR_RETURN_IF_ERROR(solver_->open(ws));
+  return Status::ok();
+}
+
 std::size_t Retargeter::pool_bytes() const {
   std::size_t bytes = packed_.storage_bytes();
   for (const Slot& slot : ring_)
@@ -156,6 +175,44 @@ void Retargeter::reset() {
   if (solver_) solver_->begin_scene();
 }
 
+Status Retargeter::change_target(Size target_eye_display) {
+  if (ring_.empty()) return internal_error("retargeter used before open()");
+  if (change_pending_ || generation_ != geometry_generation_) return Status::again();
+  if (target_eye_display == settings_.target_eye_display) return Status::ok();
+  RetargetSettings next = settings_;
+  next.target_eye_display = target_eye_display;
+  SR_RETURN_IF_ERROR(resolve_output_geometry(next, &next_geometry_));
+  pending_target_ = target_eye_display;
+  change_pending_ = true;
+  return Status::ok();
+}
+
+Status Retargeter::apply_pending_target() {
+  change_pending_ = false;
+  if (is_warp_method(settings_.method)) {
+    // What is held was solved for the old target: it ends as a window of its
+    // own, like the last window of a scene; the new target starts the next.
+    if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
+    settings_.target_eye_display = pending_target_;
+    SR_RETURN_IF_ERROR(open_warp_stages());
+  } else {
+    settings_.target_eye_display = pending_target_;
+  }
+  ++generation_;
+  return Status::ok();
+}
+
+Status Retargeter::switch_output_geometry(int generation) {
+  geometry_ = next_geometry_;
+  geometry_generation_ = generation;
+  for (int e = 0; e < geometry_.eyes; ++e) {
+    out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
+    SR_RETURN_IF_ERROR(renderers_[e].open(settings_.source_eye.stored, geometry_.eye.stored));
+  }
+  packed_.allocate(geometry_.packed.width, geometry_.packed.height);
+  return Status::ok();
+}
+
 Status Retargeter::input_slot(Image420** left, Image420** right) {
   if (ring_.empty()) return internal_error("retargeter used before open()");
   if (flushing_) return invalid_argument("input after flush(): reset() first");
@@ -170,9 +227,11 @@ Status Retargeter::input_slot(Image420** left, Image420** right) {
 Status Retargeter::commit_input(int64_t pts) {
   if (!slot_open_) return internal_error("commit_input() without input_slot()");
   slot_open_ = false;
+  if (change_pending_) SR_RETURN_IF_ERROR(apply_pending_target());
   Slot& slot = slot_at(ring_count_);
   slot.pts = pts;
   slot.ready = false;
+  slot.generation = generation_;
   ++stats_.frames_in;
   const int64_t index = frame_index_++;
 
@@ -196,6 +255,10 @@ Status Retargeter::commit_input(int64_t pts) {
                                         &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
                                         &analysis));
   stats_.regions_total += analysis.regions;
+  if (index == platform::fault_plan().nan_significance_frame) {
+    // Injected fault (docs/FAULTS.md): the solver must notice and fall back.
+    slot.significance[0].quad_significance[0] = std::numeric_limits<float>::quiet_NaN();
+  }
   if (!settings_.debug_dir.empty() && settings_.debug_every > 0 && index % settings_.debug_every == 0)
     SR_RETURN_IF_ERROR(analyzer_->write_debug_images(settings_.debug_dir, index));
   const double t1 = platform::monotonic_seconds();
@@ -217,7 +280,12 @@ Status Retargeter::solve_window(bool final_window) {
   SR_RETURN_IF_ERROR(solver_->solve(window_significance_.data(), frames, &report));
   ++stats_.windows;
   if (report.fallback) ++stats_.fallback_windows;
-  if (report.fallback && std::string_view(report.fallback_reason) == "degenerate") ++stats_.degenerate_windows;
+  if (report.fallback) {
+    const std::string_view reason = report.fallback_reason;
+    if (reason == "degenerate") ++stats_.degenerate_windows;
+    if (reason == "no convergence") ++stats_.nonconverged_windows;
+    if (reason == "nan") ++stats_.nan_windows;
+  }
   stats_.iterations_total += report.iterations;
   stats_.iterations_max = std::max<int64_t>(stats_.iterations_max, report.iterations);
   stats_.residual_max = std::max(stats_.residual_max, report.relative_residual);
@@ -249,6 +317,7 @@ Status Retargeter::flush() {
 Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   if (ready_ == 0) return flushing_ && ring_count_ == 0 ? Status::eof() : Status::again();
   Slot& slot = ring_[ring_head_];
+  if (slot.generation != geometry_generation_) SR_RETURN_IF_ERROR(switch_output_geometry(slot.generation));
 
   const double t0 = platform::monotonic_seconds();
   const bool warp = is_warp_method(settings_.method);
@@ -283,6 +352,7 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
 
   *frame = &packed_;
   *pts = slot.pts;
+  last_source_ = &slot.eye[geometry_.eye_source[0]];
   slot.ready = false;
   ring_head_ = (ring_head_ + 1) % static_cast<int>(ring_.size());
   --ring_count_;

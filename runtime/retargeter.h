@@ -87,6 +87,7 @@ struct RetargetStats {
   int64_t scene_cuts = 0;
   // Warp methods: per solved window.
   int64_t windows = 0, fallback_windows = 0, degenerate_windows = 0;
+  int64_t nonconverged_windows = 0, nan_windows = 0;  // fallbacks by reason
   int64_t iterations_total = 0, iterations_max = 0;
   double residual_max = 0, error_px_max = 0;
   int64_t fold_repairs = 0, coverage_repairs = 0;
@@ -118,6 +119,20 @@ class Retargeter {
   // The meshes of the frame last pulled, per output eye.
   const WarpMesh& mesh(int output_eye) const { return *last_meshes_[output_eye]; }
 
+  // The source eye behind the frame last pulled (output eye 0's source); valid
+  // until the next input_slot(). The display's "original" toggle shows it.
+  const Image420* pulled_source() const { return last_source_; }
+
+  // Playback-time adaptation (--aspect display): a new per-eye target. Takes
+  // effect at the next commit: the frames held are solved for the old target
+  // as a window of their own, the next window uses the new one, and pull()
+  // switches output_geometry() at the first frame of the new target (the
+  // frame size changes then: compare before and after pull). Reopens the
+  // analyzer, the solver and the output eyes: a resize allocates, the frames
+  // between resizes do not. kAgain while an earlier change has not yet
+  // reached the output: ask again later.
+  Status change_target(Size target_eye_display);
+
   // No more input: solves what is held; pull() drains it, then says kEof.
   Status flush();
   // Forgets held frames (a seek); keeps every allocation; the next frame
@@ -135,12 +150,17 @@ class Retargeter {
     GridSignificance significance[2];
     WarpMesh mesh[2];  // per source eye
     bool ready = false;
+    int generation = 0;  // of the target it was committed under
   };
   Slot& slot_at(int i) { return ring_[(ring_head_ + i) % ring_.size()]; }
   // Solves the `unsolved_` frames after the ready ones; `final_window`
   // emits all of them and ends the scene, else the first `stride` are
   // emitted and the solver slides.
   Status solve_window(bool final_window);
+  GridSpec grid_spec() const;
+  Status open_warp_stages();
+  Status apply_pending_target();
+  Status switch_output_geometry(int generation);
 
   RetargetSettings settings_;
   OutputGeometry geometry_;
@@ -151,6 +171,13 @@ class Retargeter {
   bool slot_open_ = false, flushing_ = false;
   int64_t frame_index_ = 0;
   const WarpMesh* last_meshes_[2] = {nullptr, nullptr};
+  const Image420* last_source_ = nullptr;
+  // Target changes: inputs are committed under generation_, the output is
+  // rendered with geometry_ of geometry_generation_.
+  bool change_pending_ = false;
+  Size pending_target_;
+  OutputGeometry next_geometry_;
+  int generation_ = 0, geometry_generation_ = 0;
   WarpMesh baseline_meshes_[2];
   Renderer renderers_[2];
   Image420 out_eye_[2];

@@ -44,13 +44,7 @@ Probe probe(const std::string& path) {
   return p;
 }
 
-// Makes a sample clip; returns its path.
-std::string make_sample(const std::string& dir, const std::string& args, const std::string& name = "sample.mkv") {
-  const std::string path = dir + "/" + name;
-  const auto r = run(bin("stereoretarget-sample") + " -o " + path + " --truth " + dir + "/truth.json " + args);
-  EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
-  return path;
-}
+using test::make_sample;
 
 test::CommandResult retarget(const std::string& args) { return run(bin("stereoretarget") + " " + args); }
 

@@ -433,11 +433,13 @@ TEST(VideoIo, OddSizeWithX264Fails) {
   EXPECT_FALSE(test::file_exists(path + ".partial"));
 }
 
-TEST(VideoIo, FrameSizeChangeIsUnsupported) {
+// Every pool is sized from the first frame: a later frame of another size is
+// fitted into that size with its shape kept and black bars.
+TEST(VideoIo, FrameSizeChangeIsFittedIntoTheFirstSize) {
   const std::string dir = test::scratch_dir();
   for (const char* size : {"64x48", "96x64"}) {
     const test::CommandResult cmd = test::run("ffmpeg -v error -y -f lavfi -i color=c=blue:size=" + std::string(size) +
-                                              ":rate=25 -frames:v 5 -c:v mpeg2video " + dir + "/" + size + ".ts");
+                                              ":rate=25 -frames:v 5 -c:v mpeg2video -q:v 2 " + dir + "/" + size + ".ts");
     ASSERT_EQ(cmd.exit_code, 0) << cmd.stderr_text;
   }
   const std::string path = dir + "/both.ts";
@@ -449,10 +451,26 @@ TEST(VideoIo, FrameSizeChangeIsUnsupported) {
   img.allocate(64, 48);
   int64_t pts = 0;
   Status st;
-  for (int i = 0; i < 20 && (st = r.read_video(img, &pts)).is_ok(); ++i) {
+  int frames = 0, first_size = 0;
+  while ((st = r.read_video(img, &pts)).is_ok()) {
+    ++frames;
+    // Blue is Y 41 in limited-range BT.601; the bars are black, Y 16.
+    EXPECT_NEAR(img.row(0, 24)[32], 41, 3) << "frame " << frames;
+    if (r.refitted_frames() == frames - first_size) {
+      // 96x64 is 3:2, wider than 4:3: 64x42 at row 2, bars above and below.
+      EXPECT_EQ(img.row(0, 0)[32], 16) << "frame " << frames;
+      EXPECT_EQ(img.row(0, 47)[32], 16) << "frame " << frames;
+      EXPECT_NEAR(img.row(0, 3)[32], 41, 3) << "frame " << frames;
+    } else {
+      ++first_size;
+      EXPECT_NEAR(img.row(0, 0)[32], 41, 3) << "frame " << frames;
+    }
   }
-  EXPECT_EQ(st.code(), StatusCode::kUnsupported) << st.message();
-  EXPECT_NE(st.message().find("from 64x48 to 96x64"), std::string::npos) << st.message();
+  EXPECT_TRUE(st.is_eof()) << st.message();
+  // MPEG-2 in TS may lose the frame at the join; the second clip is whole.
+  EXPECT_GE(first_size, 4);
+  EXPECT_EQ(r.refitted_frames(), 5);
+  EXPECT_EQ(frames, first_size + 5);
 }
 
 TEST(VideoIo, PartialFileUntilClose) {

@@ -77,3 +77,31 @@ void fill_random(Image420& image, std::mt19937& rng) {
       for (int c = 0; c < image.plane_width(p); ++c) image.row(p, r)[c] = static_cast<uint8_t>(rng());
 }
 }  // namespace sr::test
+
+namespace sr::test {
+
+std::string make_sample(const std::string& dir, const std::string& args, const std::string& name) {
+  const std::string path = dir + "/" + name;
+  const CommandResult r = run(bin("stereoretarget-sample") + " -o " + path + " --truth " + dir + "/truth.json " + args);
+  EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
+  return path;
+}
+
+int64_t probe_video_frames(const std::string& path) {
+  const CommandResult r = run("ffprobe -v error -select_streams v:0 -count_frames -show_entries stream=nb_read_frames "
+                              "-of default=nw=1:nk=1 '" + path + "'");
+  if (r.exit_code != 0 || r.stdout_text.empty()) return -1;
+  return std::stoll(r.stdout_text);
+}
+
+double probe_audio_seconds(const std::string& path) {
+  // The end of the last audio packet: its pts plus its duration.
+  const CommandResult r = run("ffprobe -v error -select_streams a:0 -show_entries packet=pts_time,duration_time "
+                              "-of csv=p=0 '" + path + "' | tail -n 1");
+  if (r.exit_code != 0 || r.stdout_text.empty()) return -1;
+  const auto comma = r.stdout_text.find(',');
+  if (comma == std::string::npos) return -1;
+  return std::stod(r.stdout_text.substr(0, comma)) + std::stod(r.stdout_text.substr(comma + 1));
+}
+
+}  // namespace sr::test

@@ -40,3 +40,13 @@ namespace sr::test {
 // Every visible sample of every plane from `rng` (padding untouched).
 void fill_random(Image420& image, std::mt19937& rng);
 }  // namespace sr::test
+
+namespace sr::test {
+// Makes a clip with the project's sample generator in `dir` (its truth in
+// dir/truth.json); `args` are stereoretarget-sample options. Returns its path.
+std::string make_sample(const std::string& dir, const std::string& args, const std::string& name = "sample.mkv");
+// Video frames, and audio duration in seconds, of a file ffprobe reads
+// (-1 when it cannot read it).
+int64_t probe_video_frames(const std::string& path);
+double probe_audio_seconds(const std::string& path);
+}  // namespace sr::test
