@@ -404,6 +404,7 @@ int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }
+int64_t VideoReader::frames_decoded() const { return impl_->frames_decoded; }
 
 void VideoReader::close() { impl_ = std::make_unique<Impl>(); }
 

@@ -55,6 +55,8 @@ class VideoReader {
   int64_t dropped_audio_packets() const;
   // Packets or frames the decoder rejected and read_video() skipped.
   int64_t decode_errors() const;
+  // Frames the decoder has handed out so far.
+  int64_t frames_decoded() const;
   // Frames whose size differed from the first frame's: fitted into that size
   // with their shape kept (black bars), since every pool was sized for it.
   int64_t refitted_frames() const;

@@ -2,6 +2,8 @@
 
 #include <chrono>
 
+#include "platform/stop_signal.h"
+
 extern "C" {
 #include <libavcodec/packet.h>
 }
@@ -122,7 +124,12 @@ Status DecodeStage::next(const Frame** frame) {
     return Status::ok();
   }
   std::unique_lock<std::mutex> lock(mutex_);
-  while (filled_ == 0 && !done_) changed_.wait_for(lock, kWaitSlice);
+  while (filled_ == 0 && !done_) {
+    // A stop request must reach the caller even if the decoder is stuck
+    // (a stalled pipe): it says kAgain and looks at the signal.
+    if (platform::stop_signal() != 0) return Status::again();
+    changed_.wait_for(lock, kWaitSlice);
+  }
   if (filled_ == 0) return end_status_;
   holding_ = true;
   *frame = &ring_[head_];

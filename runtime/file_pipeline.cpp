@@ -4,9 +4,11 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 
 extern "C" {
 #include <libavcodec/packet.h>
+#include <libavutil/avutil.h>
 }
 #include <nlohmann/json.hpp>
 
@@ -32,6 +34,8 @@ std::string size_text(Size s) { return std::to_string(s.width) + "x" + std::to_s
 // Frames after which the pipeline is in its steady state: every pool has
 // been touched and the encoder has seen its first frames.
 constexpr int64_t kWarmupFrames = 2;
+// Issue 6: peak RSS over a long stream stays within 2 MiB of its value here.
+constexpr int64_t kRssCheckpointFrame = 300;
 
 struct StageClock {
   double decode = 0, output = 0;
@@ -212,15 +216,32 @@ Status run_file_pipeline(const CommandLine& cl) {
   StageClock clock;
   Progress progress(!cl.quiet && platform::is_terminal(2), info.frame_count);
   int64_t frames_out = 0;
+  double peak_rss_at_checkpoint = -1;  // at output frame kRssCheckpointFrame
   bool input_done = false;
-  auto copy_audio = [&]() -> Status {
+  // Audio goes out in step with the video: a packet waits (held here, one
+  // at a time) until the video written reaches its time, plus the sink's
+  // lead (a display plays audio ahead of the picture it queues). So an
+  // interrupted run's file ends its audio with its video; at the end of the
+  // input every remaining packet is written (until = infinity).
+  const double audio_tb = sink_settings.audio_time_base.to_double();
+  const double video_tb = info.time_base.to_double();
+  const double frame_seconds = info.frame_rate.num > 0 ? 1.0 / info.frame_rate.to_double() : 0.04;
+  bool audio_held = false;
+  auto copy_audio = [&](double until_seconds) -> Status {
     for (;;) {
-      const Status s = decode.next_audio_packet(audio_packet);
-      if (s.is_again()) return Status::ok();
-      SR_RETURN_IF_ERROR(s);
+      if (!audio_held) {
+        const Status s = decode.next_audio_packet(audio_packet);
+        if (s.is_again()) return Status::ok();
+        SR_RETURN_IF_ERROR(s);
+        audio_held = true;
+      }
+      if (audio_packet->pts != AV_NOPTS_VALUE && audio_packet->pts * audio_tb >= until_seconds) return Status::ok();
       SR_RETURN_IF_ERROR(sink->write_audio_packet(audio_packet));
+      av_packet_unref(audio_packet);
+      audio_held = false;
     }
   };
+  constexpr double kAllAudio = std::numeric_limits<double>::infinity();
   auto drain_output = [&]() -> Status {
     for (;;) {
       const Image420* frame = nullptr;
@@ -256,8 +277,10 @@ Status run_file_pipeline(const CommandLine& cl) {
         const WarpMesh* meshes[2] = {&retargeter.mesh(0), &retargeter.mesh(geometry.eyes - 1)};
         SR_RETURN_IF_ERROR(exporter.write_frame(frames_out, pts, meshes, geometry.eye_source.data(), geometry.eyes));
       }
-      SR_RETURN_IF_ERROR(copy_audio());
+      const double video_end_seconds = pts * video_tb + frame_seconds;
+      SR_RETURN_IF_ERROR(copy_audio(video_end_seconds + sink->audio_lead_seconds()));
       clock.output += platform::monotonic_seconds() - t0;
+      if (frames_out == kRssCheckpointFrame) peak_rss_at_checkpoint = platform::peak_rss_mib();
       if (frames_out == platform::fault_plan().signal_after_frame) std::raise(platform::fault_plan().signal);
       ++frames_out;
       progress.update(frames_out, platform::monotonic_seconds() - start, false);
@@ -299,6 +322,7 @@ Status run_file_pipeline(const CommandLine& cl) {
       decode.release();
     }
     clock.decode += platform::monotonic_seconds() - t0;
+    if (s.is_again()) continue;  // a stop request while waiting for the decoder
     if (s.is_eof()) {
       input_done = true;
       break;
@@ -346,8 +370,8 @@ Status run_file_pipeline(const CommandLine& cl) {
   SR_RETURN_IF_ERROR(recorder.close());
   if (frames_out == 0) return invalid_argument("'" + cl.inputs[0] + "' holds no video frame that decodes");
   // The audio after the last video frame.
-  while (!decode.audio_complete()) SR_RETURN_IF_ERROR(copy_audio());
-  SR_RETURN_IF_ERROR(copy_audio());
+  while (!decode.audio_complete()) SR_RETURN_IF_ERROR(copy_audio(kAllAudio));
+  SR_RETURN_IF_ERROR(copy_audio(kAllAudio));
   decode.stop();
   if (decode.right_ended_first()) warn("the right input ended before the left one; stopped there");
   {
@@ -385,6 +409,7 @@ Status run_file_pipeline(const CommandLine& cl) {
                                    {"render", rs.render_seconds * per_frame},
                                    {"output", clock.output * per_frame}};
     stats["peak_rss_mib"] = platform::peak_rss_mib();
+    if (peak_rss_at_checkpoint >= 0) stats["peak_rss_mib_at_frame_300"] = peak_rss_at_checkpoint;
     stats["pool_mib"] = pool_mib;
     stats["method"] = cl.method;
     stats["latency_frames"] = retargeter.latency_frames();

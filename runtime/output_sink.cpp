@@ -5,9 +5,7 @@
 #ifdef SR_HAVE_DISPLAY
 #include "io/display_output.h"
 #endif
-#ifdef SR_HAVE_V4L2
 #include "io/v4l2_output.h"
-#endif
 
 namespace sr {
 
@@ -40,7 +38,6 @@ class FileSink final : public OutputSink {
   VideoWriter writer_;
 };
 
-#ifdef SR_HAVE_V4L2
 // A webcam has no audio track: the audio packets are dropped.
 class V4l2Sink final : public OutputSink {
  public:
@@ -67,7 +64,6 @@ class V4l2Sink final : public OutputSink {
  private:
   V4l2Output output_;
 };
-#endif
 
 #ifdef SR_HAVE_DISPLAY
 class DisplaySink final : public OutputSink {
@@ -97,6 +93,9 @@ class DisplaySink final : public OutputSink {
   bool take_resize(Size* drawable) override { return display_.take_resize(drawable); }
   Status set_frame_size(Size stored, Size display) override { return display_.set_frame_size(stored, display); }
   Size drawable_size() const override { return display_.drawable_size(); }
+  // The device plays from its ring (4 s) while the frames wait in their
+  // queue: a second of audio ahead keeps it from running dry.
+  double audio_lead_seconds() const override { return 1.0; }
   const char* kind() const override { return "display"; }
 
  private:
@@ -123,12 +122,7 @@ Status open_output_sink(const CommandLine& cl, const SinkSettings& settings, std
 #else
       return unsupported("this build has no display output");
 #endif
-    case OutputKind::kV4l2:
-#ifdef SR_HAVE_V4L2
-      return open_sink<V4l2Sink>(cl, settings, out);
-#else
-      return unsupported("this build has no V4L2 output");
-#endif
+    case OutputKind::kV4l2: return open_sink<V4l2Sink>(cl, settings, out);
   }
   return internal_error("unknown output kind");
 }

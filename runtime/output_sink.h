@@ -49,6 +49,8 @@ class OutputSink {
   virtual Status set_frame_size(Size /*stored*/, Size /*display*/) {
     return internal_error("this output cannot change its frame size");
   }
+  // How far ahead of the video written the audio is sent (seconds).
+  virtual double audio_lead_seconds() const { return 0; }
   // The drawable size now (display only; 0x0 elsewhere).
   virtual Size drawable_size() const { return {}; }
   // A file keeps what was written when closed after an error or a signal;

@@ -11,6 +11,15 @@ namespace sr {
 
 namespace {
 
+bool significance_is_finite(const GridSignificance& g) {
+  for (float w : g.quad_significance)
+    if (!std::isfinite(w)) return false;
+  for (const std::vector<float>* lambdas : {&g.left, &g.right, &g.top, &g.bottom})
+    for (float l : *lambdas)
+      if (std::isnan(l) || l < 0 || (std::isinf(l) && l != kHardBoundary)) return false;
+  return true;
+}
+
 // Clarification 3: a floating boundary vertex further inside the crop than
 // this (shrink-frame pixels) is clamped to the crop edge and the window is
 // re-solved; what is left below it is snapped, a sub-millipixel move.
@@ -759,6 +768,15 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   for (int i = 0; i < frames * eyes_; ++i)
     if (sig[i]->degenerate) {
       make_fallback("degenerate", report);
+      report->solve_ms = now_ms() - t0;
+      return Status::ok();
+    }
+  // A NaN or an Inf in the input would either poison CG (caught below) or,
+  // where a comparison skips it, be silently read as some other weight:
+  // refuse it up front. kHardBoundary (+inf) is the one legal infinity.
+  for (int i = 0; i < frames * eyes_; ++i)
+    if (!significance_is_finite(*sig[i])) {
+      make_fallback("nan", report);
       report->solve_ms = now_ms() - t0;
       return Status::ok();
     }

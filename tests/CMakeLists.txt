@@ -21,9 +21,36 @@ foreach(source ${SR_TEST_SOURCES})
     SR_SANITIZED=$<BOOL:${SR_SANITIZE}>)
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(${name} stereoretarget stereoretarget-sample)
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  # test_v4l2 needs the real driver: it runs inside the VM (the v4l2 block below).
+  if(NOT name STREQUAL "test_v4l2")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+  endif()
 endforeach()
 
 if(SR_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# --- v4l2 (issue 7)
+# test_v4l2 runs against the real v4l2loopback driver inside a qemu VM built
+# from Debian packages (tools/v4l2-vm/, docs/V4L2.md): run-test.sh builds the
+# image under the build dir when its inputs changed, boots it, runs the
+# program there and returns its status. Without qemu, the headers or the
+# network to Debian's archive it fails; it never skips.
+target_link_libraries(test_v4l2 PRIVATE sr_alloc_hooks)
+add_test(NAME v4l2_loopback_vm
+  COMMAND ${PROJECT_SOURCE_DIR}/tools/v4l2-vm/run-test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(v4l2_loopback_vm PROPERTIES TIMEOUT 400 RUN_SERIAL TRUE)
+# --- end v4l2
+
+# --- display (issue 7)
+# test_display drives the SDL2 window under its own Xvfb (Debian xvfb):
+# libX11 (Debian libx11-dev) for the screenshots and the resize, SDL2 to
+# play the user's keys with SDL_PushEvent, the allocation counter for the
+# steady-state check.
+if(TARGET test_display)
+  pkg_check_modules(X11 REQUIRED IMPORTED_TARGET x11)
+  target_sources(test_display PRIVATE xvfb_support.cpp)
+  target_link_libraries(test_display PRIVATE PkgConfig::X11 PkgConfig::SDL2 sr_alloc_hooks)
+endif()
+# --- end display

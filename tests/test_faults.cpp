@@ -73,7 +73,9 @@ TEST_P(SignalAtFrame, LeavesAValidFileOfWhatWasWritten) {
   const std::string in = test::make_sample(dir, "--size 320x180 --frames 150 --fps 30 --layout sbs --audio --pan 1");
   const std::string out = dir + "/out.mkv";
   const auto r = retarget(std::string("STEREORETARGET_FAULTS=") + c.signal + "@40",
-                          "-i " + in + " --aspect 4:3 --method " + c.method + " -o " + out);
+                          "-i " + in + " --aspect 4:3 --method " + c.method + " -o " + out +
+                              // The warp runs decode on its own thread (tools/test-tsan.sh runs these).
+                              (std::string(c.method) == "floating" ? " --threads 2" : ""));
   EXPECT_EQ(r.exit_code, c.exit_code) << r.stderr_text;
   expect_one_error_line(r.stderr_text, std::string("interrupted by ") + (c.exit_code == 130 ? "SIGINT" : "SIGTERM"));
   const int64_t frames = frames_claimed(r.stderr_text);
@@ -104,15 +106,20 @@ TEST(Faults, SignalsAtRandomMomentsLeaveValidFiles) {
     char seconds[32];
     std::snprintf(seconds, sizeof(seconds), "%.3f", delay(rng));
     SCOPED_TRACE(seconds);
-    const auto r = run("timeout --preserve-status -s INT " + std::string(seconds) + " " + bin("stereoretarget") + " --quiet -i " + in +
-                       " --aspect 4:3 --method floating -o " + out);
+    const auto r = run("timeout --preserve-status -s INT " + std::string(seconds) + " " + bin("stereoretarget") +
+                       " --quiet -i " + in + " --aspect 4:3 --method floating --threads 2 -o " + out);
     if (r.exit_code == 0) {  // finished first: a complete file
       EXPECT_EQ(test::probe_video_frames(out), 300);
       continue;
     }
     EXPECT_EQ(r.exit_code, 130) << r.stderr_text;
-    EXPECT_NE(r.stderr_text.find("interrupted by SIGINT"), std::string::npos) << r.stderr_text;
     EXPECT_FALSE(test::file_exists(out + ".partial"));
+    if (r.stderr_text.empty()) {
+      // It landed before main() installed the handler: killed, nothing opened.
+      EXPECT_FALSE(test::file_exists(out));
+      continue;
+    }
+    EXPECT_NE(r.stderr_text.find("interrupted by SIGINT"), std::string::npos) << r.stderr_text;
     const int64_t frames = frames_claimed(r.stderr_text);
     if (frames < 0) {
       EXPECT_NE(r.stderr_text.find("no frame was written"), std::string::npos) << r.stderr_text;
@@ -177,6 +184,99 @@ TEST(Faults, FullDiskIsAnErrorAndLeavesNoFile) {
   EXPECT_FALSE(test::file_exists(out));
   EXPECT_FALSE(test::file_exists(out + ".partial"));
 }
+
+}  // namespace
+}  // namespace sr
+
+namespace sr {
+namespace {
+
+struct InputCase {
+  const char* name;
+  const char* make;    // shell that makes IN (in $D) from the sample $S
+  const char* args;    // extra stereoretarget options
+  int exit_code;
+  int64_t frames;      // frames expected in the output (-1: none, 0: any > 0)
+  const char* stderr_needle;  // "" when stderr must be empty
+  const char* ext = "mkv";    // of $D/in.EXT
+};
+
+class BadInputRow : public ::testing::TestWithParam<InputCase> {};
+
+// Rows of docs/FAULTS.md about inputs: what each gets, checked for real.
+TEST_P(BadInputRow, GetsWhatTheTableSays) {
+  const InputCase c = GetParam();
+  const std::string dir = test::scratch_dir();
+  const std::string sample = test::make_sample(dir, "--size 320x180 --frames 30 --fps 30 --layout sbs --audio --pan 1");
+  const auto made = run("D=" + dir + " S=" + sample + "; " + c.make);
+  ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
+  const std::string out = dir + "/out.mkv";
+  const auto r = retarget("", "-i " + dir + "/in." + c.ext + " --aspect 4:3 " + c.args + " -o " + out +
+                                  " --stats-json " + dir + "/stats.json");
+  EXPECT_EQ(r.exit_code, c.exit_code) << r.stderr_text;
+  if (*c.stderr_needle) {
+    EXPECT_NE(r.stderr_text.find(c.stderr_needle), std::string::npos) << r.stderr_text;
+    EXPECT_EQ(std::count(r.stderr_text.begin(), r.stderr_text.end(), '\n'), 1) << r.stderr_text;
+  } else {
+    EXPECT_EQ(r.stderr_text, "");
+  }
+  if (c.frames < 0) {
+    EXPECT_FALSE(test::file_exists(out));
+    EXPECT_FALSE(test::file_exists(out + ".partial"));
+  } else if (c.frames == 0) {
+    EXPECT_GT(test::probe_video_frames(out), 0);
+  } else {
+    EXPECT_EQ(test::probe_video_frames(out), c.frames);
+  }
+  if (std::string(c.name) == "variable_frame_rate") {
+    // Every frame keeps its time.
+    const std::string times = "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 ";
+    const auto in_times = run(times + dir + "/in.mkv | sort -n"), out_times = run(times + out + " | sort -n");
+    EXPECT_EQ(in_times.stdout_text, out_times.stdout_text);
+    // The gaps are there: 0.067 -> 0.133 skips 0.100.
+    EXPECT_NE(in_times.stdout_text.find("0.133"), std::string::npos) << in_times.stdout_text;
+    EXPECT_EQ(in_times.stdout_text.find("0.100"), std::string::npos) << in_times.stdout_text;
+  }
+}
+
+// ffmpeg re-encodes of the 30-frame 640x180 sbs sample ($S) into $D/in.mkv.
+#define FF "ffmpeg -v error -y -i $S "
+INSTANTIATE_TEST_SUITE_P(
+    Faults, BadInputRow,
+    ::testing::Values(
+        InputCase{"ten_bit", FF "-c:v ffv1 -pix_fmt yuv420p10le -c:a copy $D/in.mkv", "", 0, 30, ""},
+        InputCase{"yuv444", FF "-c:v ffv1 -pix_fmt yuv444p -c:a copy $D/in.mkv", "", 0, 30, ""},
+        InputCase{"rgb", FF "-c:v ffv1 -pix_fmt bgr0 -c:a copy $D/in.mkv", "", 0, 30, ""},
+        // Variable frame rate: every third frame dropped, the others keep
+        // their times (gaps of 1/30 and 2/30 s).
+        InputCase{"variable_frame_rate",
+                  FF "-vf \"select='not(eq(mod(n,3),2))'\" -fps_mode vfr -c:v ffv1 -an $D/in.mkv", "", 0, 20, ""},
+        InputCase{"zero_frames", FF "-frames:v 0 -c:v ffv1 -an $D/in.mkv", "", 1, -1, "in.mkv"},
+        InputCase{"audio_only", FF "-vn -c:a copy $D/in.mkv", "", 1, -1, "no video stream"},
+        // A mono picture said to be sbs: split in halves, run as a pair.
+        InputCase{"mono_declared_sbs", FF "-vf crop=320:180:0:0 -c:v ffv1 -an $D/in.mkv", "--in-layout sbs", 0, 30, ""},
+        // 2 x 322x182 per eye: not a multiple of any grid cell.
+        InputCase{"size_not_divisible_by_grid", FF "-vf scale=644:182 -c:v ffv1 -an $D/in.mkv", "--method floating",
+                  0, 30, ""},
+        InputCase{"over_max_memory",
+                  "ffmpeg -v error -f lavfi -i color=size=3840x2160 -frames:v 1 -c:v ffv1 $D/in.mkv",
+                  "--in-layout mono --max-memory 16",
+                  1, -1, "over --max-memory 16 MiB"},
+        // The same 4 KiB of text over the middle of the x264 stream.
+        InputCase{"corrupt_middle",
+                  "cp $S $D/in.mkv && size=$(stat -c %s $D/in.mkv) && yes 'not video' | head -c 4096 | "
+                  "dd of=$D/in.mkv bs=1 seek=$((size / 2)) conv=notrunc status=none",
+                  "", 0, 0, ""},
+        // Two TS whose clocks both start at 0: time goes back mid-stream. Not
+        // repaired (yet): the run ends there, keeping what it wrote.
+        InputCase{"timestamps_go_back",
+                  FF "-frames:v 15 -c:v libx264 -an -f mpegts $D/a.ts && cat $D/a.ts $D/a.ts > $D/in.ts",
+                  "--in-layout sbs", 1, 15, "does not increase", "ts"},
+        // Cut at 60 %: what decodes comes out, the run ends normally.
+        InputCase{"truncated_middle",
+                  "size=$(stat -c %s $S) && head -c $((size * 6 / 10)) $S > $D/in.mkv", "", 0, 0, ""}),
+    [](const ::testing::TestParamInfo<InputCase>& info) { return std::string(info.param.name); });
+#undef FF
 
 }  // namespace
 }  // namespace sr

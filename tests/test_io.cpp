@@ -473,6 +473,43 @@ TEST(VideoIo, FrameSizeChangeIsFittedIntoTheFirstSize) {
   EXPECT_EQ(frames, first_size + 5);
 }
 
+// A stream whose pixel format changes (H.264 Annex B, 4:2:0 then 4:4:4, a
+// new SPS mid-stream): every frame is converted on its own to 4:2:0.
+TEST(VideoIo, PixelFormatChangeIsConvertedFrameByFrame) {
+  const std::string dir = test::scratch_dir();
+  for (const char* format : {"yuv420p", "yuv444p"}) {
+    const test::CommandResult cmd =
+        test::run("ffmpeg -v error -y -f lavfi -i color=c=red:size=64x48:rate=25 -frames:v 5 -pix_fmt " +
+                  std::string(format) + " -c:v libx264 -qp 0 -f h264 " + dir + "/" + format + ".h264");
+    ASSERT_EQ(cmd.exit_code, 0) << cmd.stderr_text;
+  }
+  const std::string path = dir + "/both.h264";
+  std::ofstream(path, std::ios::binary) << test::read_file(dir + "/yuv420p.h264")
+                                        << test::read_file(dir + "/yuv444p.h264");
+  // The fixture really changes format mid-stream.
+  const test::CommandResult formats =
+      test::run("ffprobe -v error -show_entries frame=pix_fmt -of csv=p=0 " + path + " | sort | uniq -c");
+  EXPECT_NE(formats.stdout_text.find("4 yuv444p"), std::string::npos) << formats.stdout_text;
+  EXPECT_NE(formats.stdout_text.find("4 yuv420p"), std::string::npos) << formats.stdout_text;
+  VideoReader r;
+  ASSERT_TRUE(r.open(path).is_ok());
+  Image420 img;
+  img.allocate(64, 48);
+  int64_t pts = 0;
+  Status st;
+  int frames = 0;
+  while ((st = r.read_video(img, &pts)).is_ok()) {
+    ++frames;
+    // Red in limited-range BT.601: Y 81, Cb 90, Cr 240, in both halves.
+    EXPECT_NEAR(img.row(0, 24)[32], 81, 3) << "frame " << frames;
+    EXPECT_NEAR(img.row(1, 12)[16], 90, 3) << "frame " << frames;
+    EXPECT_NEAR(img.row(2, 12)[16], 240, 3) << "frame " << frames;
+  }
+  EXPECT_TRUE(st.is_eof()) << st.message();
+  EXPECT_GE(frames, 9);  // the decoder may drop the frame at the join
+  EXPECT_EQ(r.refitted_frames(), 0);
+}
+
 TEST(VideoIo, PartialFileUntilClose) {
   const std::string dir = test::scratch_dir();
   const std::string path = dir + "/out.mkv";

@@ -11,6 +11,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstdlib>
+#include <limits>
 #include <new>
 #include <random>
 #include <thread>
@@ -390,6 +391,56 @@ TEST(Renderer, SameBitsOnAnyThread) {
     threads[e] = std::thread([&, e] { (void)renderers[e].render(eyes[e], source_size, meshes[e], together[e], nullptr); });
   for (std::thread& t : threads) t.join();
   for (int e = 0; e < 2; ++e) EXPECT_TRUE(alone[e].same_pixels(together[e])) << "eye " << e;
+}
+
+}  // namespace
+}  // namespace sr
+
+namespace sr {
+namespace {
+
+// Degenerate meshes (docs/FAULTS.md): every quad collapsed to a point, NaN
+// and Inf vertices, coordinates far outside any frame. Reference and fast
+// renderers must agree bit for bit, draw nothing from the bad quads, and
+// count what stays uncovered.
+TEST(Renderer, DegenerateMeshesAreDrawnSafelyAndAlike) {
+  std::mt19937 rng(311);
+  const Size source_size{320, 180}, target{240, 180};
+  Image420 source, fast, reference;
+  source.allocate(source_size.width, source_size.height);
+  fill_random(source, rng);
+  fast.allocate(target.width, target.height);
+  reference.allocate(target.width, target.height);
+  int cols, rows;
+  default_grid(source_size, &cols, &rows);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  Renderer renderer;
+  ASSERT_TRUE(renderer.open(source_size, target).is_ok());
+  for (int kind = 0; kind < 4; ++kind) {
+    SCOPED_TRACE(kind);
+    WarpMesh mesh;
+    mesh.allocate(cols, rows);
+    make_baseline_mesh(Method::kLinear, source_size, target, &mesh);
+    for (std::size_t i = 0; i < mesh.output.size(); ++i) {
+      if (kind == 0) mesh.output[i] = Vec2f{120.5f, 90.5f};              // all collapsed
+      if (kind == 1 && i % 7 == 3) mesh.output[i].x = nan;               // scattered NaN
+      if (kind == 2 && i % 11 == 5) mesh.output[i].y = inf;              // scattered Inf
+      if (kind == 3 && i % 5 == 0) mesh.output[i] = Vec2f{3e9f, -3e9f};  // absurdly far
+    }
+    fast.fill(16, 128, 128);
+    reference.fill(16, 128, 128);
+    RenderStats fast_stats, reference_stats;
+    ASSERT_TRUE(renderer.render(source, source_size, mesh, fast, &fast_stats).is_ok());
+    render_mesh_reference(source, source_size, mesh, reference, &reference_stats);
+    EXPECT_TRUE(fast.same_pixels(reference));
+    EXPECT_EQ(fast_stats.uncovered_pixels, reference_stats.uncovered_pixels);
+    if (kind == 0) {
+      EXPECT_EQ(fast_stats.uncovered_pixels, target.width * target.height);
+    } else {
+      EXPECT_GT(fast_stats.uncovered_pixels, 0);
+      EXPECT_LT(fast_stats.uncovered_pixels, target.width * target.height);
+    }
+  }
 }
 
 }  // namespace

@@ -3,6 +3,8 @@
 // accuracy bound of the shipped tolerance, and no allocation after open().
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
@@ -615,6 +617,32 @@ TEST(Solver, DegenerateSignificanceFallsBack) {
   ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
   EXPECT_TRUE(rep.fallback);
   EXPECT_STREQ(rep.fallback_reason, "degenerate");
+}
+
+// NaN or Inf anywhere in the significance (a quad weight, a boundary
+// lambda) must not reach a mesh: the window falls back to linear.
+TEST(Solver, NanOrInfInTheSignificanceFallsBackToLinear) {
+  const WarpSolverSettings s = default_settings();
+  WarpMesh linear;
+  linear.allocate(32, 18);
+  make_baseline_mesh(Method::kLinear, Size{640, 360}, Size{480, 360}, &linear);
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  for (int fault = 0; fault < 3; ++fault) {
+    SCOPED_TRACE(fault);
+    Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), 30);
+    if (fault == 0) clip.sig[11].quad_significance[40] = nan;
+    if (fault == 1) clip.sig[11].quad_significance[40] = inf;
+    if (fault == 2) clip.sig[4].left[3] = nan;
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WindowReport rep;
+    ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
+    EXPECT_TRUE(rep.fallback);
+    EXPECT_FALSE(rep.converged);
+    WarpMesh got;
+    solver.get_mesh(3, 0, &got);
+    EXPECT_EQ(got.output, linear.output);
+  }
 }
 
 TEST(Solver, BadSettingsAndArgumentsAreRejected) {

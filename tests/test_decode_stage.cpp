@@ -1,0 +1,127 @@
+// The decode stage: its own thread or inline, the same frames, timestamps
+// and audio packets in the same order; a full ring holds the decoder back;
+// stop() never hangs, wherever the peer is. Run under the thread sanitizer
+// by tools/test-tsan.sh.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <thread>
+#include <vector>
+
+extern "C" {
+#include <libavcodec/packet.h>
+}
+
+#include "platform/stop_signal.h"
+#include "runtime/decode_stage.h"
+#include "tests/test_support.h"
+
+namespace sr {
+namespace {
+
+struct Decoded {
+  std::vector<uint32_t> frame_sums;
+  std::vector<int64_t> pts;
+  std::vector<int64_t> audio_pts;
+  Status end;
+};
+
+uint32_t checksum(const Image420& image) {
+  uint32_t sum = 0;
+  for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int r = 0; r < image.plane_height(p); ++r)
+      for (int c = 0; c < image.plane_width(p); ++c) sum = sum * 31 + image.row(p, r)[c];
+  return sum;
+}
+
+Decoded decode_all(const std::string& path, bool threaded, int depth) {
+  Decoded d;
+  VideoReader reader;
+  EXPECT_TRUE(reader.open(path).is_ok());
+  DecodeStage stage;
+  EXPECT_TRUE(stage.open(&reader, 1, threaded, depth).is_ok());
+  AVPacket* packet = av_packet_alloc();
+  auto take_audio = [&] {
+    while (stage.next_audio_packet(packet).is_ok()) {
+      d.audio_pts.push_back(packet->pts);
+      av_packet_unref(packet);
+    }
+  };
+  for (;;) {
+    const DecodeStage::Frame* frame = nullptr;
+    const Status s = stage.next(&frame);
+    if (!s.is_ok()) {
+      d.end = s;
+      break;
+    }
+    d.frame_sums.push_back(checksum(frame->image[0]));
+    d.pts.push_back(frame->pts);
+    stage.release();
+    take_audio();
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while (!stage.audio_complete() && std::chrono::steady_clock::now() < deadline) take_audio();
+  take_audio();
+  stage.stop();
+  av_packet_free(&packet);
+  return d;
+}
+
+TEST(DecodeStage, ThreadedAndInlineHandOutTheSameFramesAndAudio) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 40 --fps 30 --layout sbs --audio --pan 1");
+  const Decoded inline_run = decode_all(clip, false, 4);
+  ASSERT_EQ(inline_run.frame_sums.size(), 40u);
+  EXPECT_TRUE(inline_run.end.is_eof()) << inline_run.end.message();
+  EXPECT_GT(inline_run.audio_pts.size(), 50u);  // 1.33 s of 1024-sample packets at 48 kHz: 63
+  for (int depth : {1, 2, 4}) {
+    SCOPED_TRACE(depth);
+    const Decoded threaded = decode_all(clip, true, depth);
+    EXPECT_EQ(threaded.frame_sums, inline_run.frame_sums);
+    EXPECT_EQ(threaded.pts, inline_run.pts);
+    EXPECT_EQ(threaded.audio_pts, inline_run.audio_pts);
+    EXPECT_TRUE(threaded.end.is_eof()) << threaded.end.message();
+  }
+}
+
+// A consumer that takes nothing: the decoder fills the ring and waits (it
+// cannot run ahead), and stop() still ends it at once.
+TEST(DecodeStage, FullRingHoldsTheDecoderAndStopEndsIt) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 60 --fps 30 --layout sbs");
+  VideoReader reader;
+  ASSERT_TRUE(reader.open(clip).is_ok());
+  DecodeStage stage;
+  ASSERT_TRUE(stage.open(&reader, 1, true, 3).is_ok());
+  const DecodeStage::Frame* frame = nullptr;
+  ASSERT_TRUE(stage.next(&frame).is_ok());  // holds one slot
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto t0 = std::chrono::steady_clock::now();
+  stage.stop();
+  EXPECT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(1));
+  // The ring of 3 bounds what was decoded: the 3 slots, and one frame the
+  // decoder may have been inside when the ring filled is not kept.
+  EXPECT_LE(reader.frames_decoded(), 4);
+}
+
+// A stop request while the consumer waits for a frame: next() returns kAgain
+// promptly instead of waiting for the decoder.
+TEST(DecodeStage, StopSignalWakesAWaitingConsumer) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 10 --fps 30 --layout sbs");
+  VideoReader reader;
+  ASSERT_TRUE(reader.open(clip).is_ok());
+  DecodeStage stage;
+  ASSERT_TRUE(stage.open(&reader, 1, true, 2).is_ok());
+  platform::request_stop(2);
+  const DecodeStage::Frame* frame = nullptr;
+  Status s;
+  // Frames already decoded may still come; then kAgain, never a hang.
+  for (int i = 0; i < 12 && (s = stage.next(&frame)).is_ok(); ++i) stage.release();
+  platform::clear_stop();
+  EXPECT_TRUE(s.is_again() || s.is_eof()) << s.message();
+  stage.stop();
+}
+
+}  // namespace
+}  // namespace sr

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The tests that run threads, in a thread-sanitizer build (build-tsan/): the
+# decode stage against its consumer, the whole pipeline with --threads 2
+# (replay and signals), the renderers on two threads. (The display
+# tests are left out: SDL's and X11's own threads are not instrumented.) Run by .ci/run.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+tools/install-deps.sh
+cmake -S . -B build-tsan -G Ninja -DSR_TSAN=ON -DSR_BUILD_BENCHMARKS=OFF >/dev/null
+ninja -C build-tsan stereoretarget stereoretarget-sample test_decode_stage test_replay test_faults test_render_fast
+# halt_on_error: a race fails the test that found it.
+TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
+  ctest --test-dir build-tsan --output-on-failure -j2 --timeout 900 \
+  -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.|Renderer\.SameBitsOnAnyThread)'
