@@ -9,10 +9,6 @@ list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/image.cpp ${CMAK
 add_library(sr_runtime STATIC ${SR_RUNTIME_SOURCES})
 target_link_libraries(sr_runtime PUBLIC sr_runtime_core sr_analysis sr_io sr_solver sr_platform nlohmann_json::nlohmann_json Threads::Threads)
 
-# TEMPORARY while the display output is written (issue 7).
-if(EXISTS ${PROJECT_SOURCE_DIR}/io/display_output.cpp)
-  target_compile_definitions(sr_runtime PRIVATE SR_HAVE_DISPLAY=1)
-endif()
 
 add_subdirectory(analysis)
 

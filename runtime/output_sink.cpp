@@ -2,9 +2,7 @@
 
 #include "io/video_writer.h"
 
-#ifdef SR_HAVE_DISPLAY
 #include "io/display_output.h"
-#endif
 #include "io/v4l2_output.h"
 
 namespace sr {
@@ -65,7 +63,6 @@ class V4l2Sink final : public OutputSink {
   V4l2Output output_;
 };
 
-#ifdef SR_HAVE_DISPLAY
 class DisplaySink final : public OutputSink {
  public:
   Status open(const CommandLine& cl, const SinkSettings& s) {
@@ -101,7 +98,6 @@ class DisplaySink final : public OutputSink {
  private:
   DisplayOutput display_;
 };
-#endif
 
 template <typename Sink>
 Status open_sink(const CommandLine& cl, const SinkSettings& s, std::unique_ptr<OutputSink>* out) {
@@ -116,12 +112,7 @@ Status open_sink(const CommandLine& cl, const SinkSettings& s, std::unique_ptr<O
 Status open_output_sink(const CommandLine& cl, const SinkSettings& settings, std::unique_ptr<OutputSink>* out) {
   switch (cl.output_kind) {
     case OutputKind::kFile: return open_sink<FileSink>(cl, settings, out);
-    case OutputKind::kDisplay:
-#ifdef SR_HAVE_DISPLAY
-      return open_sink<DisplaySink>(cl, settings, out);
-#else
-      return unsupported("this build has no display output");
-#endif
+    case OutputKind::kDisplay: return open_sink<DisplaySink>(cl, settings, out);
     case OutputKind::kV4l2: return open_sink<V4l2Sink>(cl, settings, out);
   }
   return internal_error("unknown output kind");

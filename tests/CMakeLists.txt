@@ -22,7 +22,10 @@ foreach(source ${SR_TEST_SOURCES})
   target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(${name} stereoretarget stereoretarget-sample)
   # test_v4l2 needs the real driver: it runs inside the VM (the v4l2 block below).
-  if(NOT name STREQUAL "test_v4l2")
+  if(name MATCHES "^test_display")
+    # Timing-sensitive (pacing, screenshots): never next to another test.
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 120 RUN_SERIAL TRUE)
+  elseif(NOT name STREQUAL "test_v4l2")
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endif()
 endforeach()
@@ -54,3 +57,10 @@ if(TARGET test_display)
   target_link_libraries(test_display PRIVATE PkgConfig::X11 PkgConfig::SDL2 sr_alloc_hooks)
 endif()
 # --- end display
+
+# --- display aspect (issue 7): --aspect display under Xvfb, with the
+# display test's Xvfb helpers.
+if(TARGET test_display_aspect)
+  target_sources(test_display_aspect PRIVATE xvfb_support.cpp)
+  target_link_libraries(test_display_aspect PRIVATE PkgConfig::X11)
+endif()

@@ -10,6 +10,10 @@ ninja -C build-sanitize
 # malloc (to count allocations) but not every overload, so ASan sees its own
 # operator new paired with their free; that pairing is theirs, not a bug of
 # the code under test.
+# SDL_RENDER_DRIVER=software: Mesa's GL driver, which SDL loads and unloads
+# with dlopen, leaks 2 x 56 bytes that LeakSanitizer can no longer name (the
+# library is gone at exit); the software renderer draws the same pixels.
+SDL_RENDER_DRIVER=software \
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 \
 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900
