@@ -33,6 +33,7 @@ if(SR_SANITIZE)
 endif()
 if(SR_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer $<$<COMPILE_LANGUAGE:CXX>:-Wno-mismatched-new-delete>)
+  add_compile_definitions(SR_NO_IFUNC=1)  # runtime/analysis/segmentation.cpp
   add_link_options(-fsanitize=thread)
 endif()
 

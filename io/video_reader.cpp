@@ -6,12 +6,12 @@
 #include <string_view>
 
 #include "io/av_util.h"
+#include "io/layout_signal.h"
 
 extern "C" {
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
 #include <libavutil/imgutils.h>
-#include <libavutil/stereo3d.h>
 #include <libavutil/time.h>
 #include <libswscale/swscale.h>
 }
@@ -28,31 +28,6 @@ constexpr int kMaxFlushErrors = 64;
 bool is_image_demuxer(const char* name) {
   const std::string_view n = name ? name : "";
   return n.find("image2") != std::string_view::npos || n.find("_pipe") != std::string_view::npos;
-}
-
-std::optional<StereoLayout> layout_from_tag(const AVDictionary* dict) {
-  // av_dict_get is case-insensitive by default: Matroska stores tags upper case.
-  const AVDictionaryEntry* e = av_dict_get(dict, "stereo_layout", nullptr, 0);
-  if (!e || !e->value) return std::nullopt;
-  return parse_stereo_layout(e->value);
-}
-
-// libav's stereo3d (Matroska StereoMode, MP4 st3d) does not tell half from
-// full. Without our tag we guess as TVs do: a packed frame of 16:9 aspect is
-// half (two anamorphic eyes), anything else holds full eyes.
-std::optional<StereoLayout> layout_from_side_data(const AVStream* st, Size size) {
-  size_t sd_size = 0;
-  const uint8_t* sd = av_stream_get_side_data(st, AV_PKT_DATA_STEREO3D, &sd_size);
-  if (!sd || sd_size < sizeof(AVStereo3D)) return std::nullopt;
-  const auto* s3d = reinterpret_cast<const AVStereo3D*>(sd);
-  const double aspect = size.height > 0 ? static_cast<double>(size.width) / size.height : 0.0;
-  const bool half = aspect >= 1.70 && aspect <= 1.80;
-  switch (s3d->type) {
-    case AV_STEREO3D_2D: return StereoLayout::kMono;
-    case AV_STEREO3D_SIDEBYSIDE: return half ? StereoLayout::kSbsHalf : StereoLayout::kSbs;
-    case AV_STEREO3D_TOPBOTTOM: return half ? StereoLayout::kTabHalf : StereoLayout::kTab;
-    default: return std::nullopt;  // frame sequence, checkerboard, ...: not a layout we split
-  }
 }
 
 }  // namespace
@@ -179,6 +154,9 @@ struct VideoReader::Impl {
   void stamp(int64_t* pts) {
     int64_t t = frame->best_effort_timestamp;
     if (t == AV_NOPTS_VALUE) t = last_pts == AV_NOPTS_VALUE ? 0 : last_pts + frame_duration;
+    // A corrupt or spliced stream may repeat or step back a timestamp; the
+    // writer needs them increasing, so such a frame takes the next slot.
+    else if (last_pts != AV_NOPTS_VALUE && t <= last_pts) t = last_pts + frame_duration;
     last_pts = t;
     if (pts) *pts = t;
   }
@@ -285,9 +263,9 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
   if (info.is_image && info.frame_count <= 0) info.frame_count = 1;
 
   // Our own tag wins: it tells half from full, which stereo3d cannot.
-  info.signalled_layout = layout_from_tag(st->metadata);
-  if (!info.signalled_layout) info.signalled_layout = layout_from_tag(m.fc->metadata);
-  if (!info.signalled_layout) info.signalled_layout = layout_from_side_data(st, info.size);
+  size_t stereo3d_size = 0;
+  const uint8_t* stereo3d = av_stream_get_side_data(st, AV_PKT_DATA_STEREO3D, &stereo3d_size);
+  info.signalled_layout = signalled_layout(st->metadata, m.fc->metadata, stereo3d, stereo3d_size, info.size);
   return Status::ok();
 }
 

@@ -12,6 +12,20 @@
 // Under AddressSanitizer (which owns malloc) only operator new is counted.
 #include <cstdint>
 
+// 1 when a sanitizer owns malloc (then only operator new is counted). GCC
+// says so with __SANITIZE_ADDRESS__ / __SANITIZE_THREAD__; clang 14 only
+// through __has_feature.
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define SR_SANITIZER_OWNS_MALLOC 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer)
+#define SR_SANITIZER_OWNS_MALLOC 1
+#endif
+#endif
+#ifndef SR_SANITIZER_OWNS_MALLOC
+#define SR_SANITIZER_OWNS_MALLOC 0
+#endif
+
 namespace sr::platform {
 
 // True when this binary links the counter (the replacements are active).

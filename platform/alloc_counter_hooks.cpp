@@ -63,7 +63,7 @@ void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
 
-#if !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
+#if !SR_SANITIZER_OWNS_MALLOC
 // glibc exports its allocator under these names, so an interposed malloc can
 // count and forward without recursion.
 extern "C" {

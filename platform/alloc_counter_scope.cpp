@@ -20,7 +20,7 @@ void alloc_counter_arm() {
 void alloc_counter_disarm() { g_alloc_armed.store(false, std::memory_order_release); }
 int64_t alloc_counter_count() { return g_alloc_count.load(std::memory_order_relaxed); }
 bool alloc_counter_counts_malloc() {
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if SR_SANITIZER_OWNS_MALLOC
   return false;
 #else
   return alloc_counter_linked();

@@ -1,5 +1,7 @@
 #include "runtime/decode_stage.h"
 
+#include <new>
+
 #include <chrono>
 
 #include "platform/stop_signal.h"
@@ -90,8 +92,15 @@ void DecodeStage::thread_main() {
       if (stopping_) return;
       slot = (head_ + filled_) % static_cast<int>(ring_.size());
     }
-    const Status s = decode_one(&ring_[slot]);
-    move_audio();
+    // An exception leaving a std::thread terminates the program: memory
+    // exhaustion ends the stream here as a Status the consumer reads.
+    Status s;
+    try {
+      s = decode_one(&ring_[slot]);
+      move_audio();
+    } catch (const std::bad_alloc&) {
+      s = Status(StatusCode::kNoMemory, "out of memory");
+    }
     std::unique_lock<std::mutex> lock(mutex_);
     if (!s.is_ok()) {
       end_status_ = s;

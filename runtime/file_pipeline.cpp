@@ -4,6 +4,7 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <new>
 #include <limits>
 
 extern "C" {
@@ -104,7 +105,10 @@ Status follow_display(OutputSink& sink, Size source_display, Size* wanted, Retar
 
 }  // namespace
 
-Status run_file_pipeline(const CommandLine& cl) {
+namespace {
+
+// The body of run_file_pipeline; it may throw std::bad_alloc.
+Status run_file_pipeline_throwing(const CommandLine& cl) {
   const double start = platform::monotonic_seconds();
   const bool two_files = cl.inputs.size() == 2;
 
@@ -439,6 +443,9 @@ Status run_file_pipeline(const CommandLine& cl) {
                          {"fallback_windows", rs.fallback_windows},
                          {"fallback_no_convergence", rs.nonconverged_windows},
                          {"fallback_nan", rs.nan_windows},
+                         {"fallback_fold", rs.fold_windows},
+                         {"fallback_coverage", rs.coverage_windows},
+                         {"fallback_degenerate", rs.degenerate_windows},
                          {"fold_repairs", rs.fold_repairs},
                          {"coverage_repairs", rs.coverage_repairs}};
       if (cl.solver_check) stats["solver"]["error_px_max"] = rs.error_px_max;
@@ -450,6 +457,22 @@ Status run_file_pipeline(const CommandLine& cl) {
     SR_RETURN_IF_ERROR(write_stats_json(cl.stats_json, stats));
   }
   return Status::ok();
+}
+
+}  // namespace
+
+// Our strings, vectors and pools allocate with operator new, which throws
+// std::bad_alloc when memory runs out; escaping, it would abort the program
+// (tests/fuzz: fuzz_pipeline_allocfail). Unwinding has run every destructor
+// (readers, writer and its partial file, the decode thread's join), so
+// exhaustion ends the run as any other error. "out of memory" fits
+// std::string's inline buffer: building this Status allocates nothing.
+Status run_file_pipeline(const CommandLine& cl) {
+  try {
+    return run_file_pipeline_throwing(cl);
+  } catch (const std::bad_alloc&) {
+    return Status(StatusCode::kNoMemory, "out of memory");
+  }
 }
 
 }  // namespace sr

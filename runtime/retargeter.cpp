@@ -285,6 +285,8 @@ Status Retargeter::solve_window(bool final_window) {
     if (reason == "degenerate") ++stats_.degenerate_windows;
     if (reason == "no convergence") ++stats_.nonconverged_windows;
     if (reason == "nan") ++stats_.nan_windows;
+    if (reason == "fold") ++stats_.fold_windows;
+    if (reason == "coverage") ++stats_.coverage_windows;
   }
   stats_.iterations_total += report.iterations;
   stats_.iterations_max = std::max<int64_t>(stats_.iterations_max, report.iterations);

@@ -88,6 +88,7 @@ struct RetargetStats {
   // Warp methods: per solved window.
   int64_t windows = 0, fallback_windows = 0, degenerate_windows = 0;
   int64_t nonconverged_windows = 0, nan_windows = 0;  // fallbacks by reason
+  int64_t fold_windows = 0, coverage_windows = 0;
   int64_t iterations_total = 0, iterations_max = 0;
   double residual_max = 0, error_px_max = 0;
   int64_t fold_repairs = 0, coverage_repairs = 0;

@@ -267,11 +267,11 @@ INSTANTIATE_TEST_SUITE_P(
                   "cp $S $D/in.mkv && size=$(stat -c %s $D/in.mkv) && yes 'not video' | head -c 4096 | "
                   "dd of=$D/in.mkv bs=1 seek=$((size / 2)) conv=notrunc status=none",
                   "", 0, 0, ""},
-        // Two TS whose clocks both start at 0: time goes back mid-stream. Not
-        // repaired (yet): the run ends there, keeping what it wrote.
+        // Two TS whose clocks both start at 0: time goes back mid-stream. A
+        // frame whose time does not increase takes the next frame's slot.
         InputCase{"timestamps_go_back",
                   FF "-frames:v 15 -c:v libx264 -an -f mpegts $D/a.ts && cat $D/a.ts $D/a.ts > $D/in.ts",
-                  "--in-layout sbs", 1, 15, "does not increase", "ts"},
+                  "--in-layout sbs", 0, 30, "", "ts"},
         // Cut at 60 %: what decodes comes out, the run ends normally.
         InputCase{"truncated_middle",
                   "size=$(stat -c %s $S) && head -c $((size * 6 / 10)) $S > $D/in.mkv", "", 0, 0, ""}),

@@ -14,13 +14,14 @@
 #include <string>
 #include <vector>
 
+#include "platform/alloc_counter.h"  // SR_SANITIZER_OWNS_MALLOC
 #include "tests/test_support.h"
 #include "tools/sample/sample_generator.h"
 #include "tools/sample/truth.h"
 
 // Counting allocator: proves render() does not allocate (STYLE.md point 2).
 // Sanitizers bring their own operator new, so there the test is skipped.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if SR_SANITIZER_OWNS_MALLOC
 #define SR_COUNTING_NEW 0
 #else
 #define SR_COUNTING_NEW 1
@@ -532,7 +533,7 @@ TEST(SampleGenerator, NoHeapAllocationAfterTheFirstFrame) {
 }
 
 TEST(SampleGenerator, DefaultClipGeneratesQuickly) {
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#if SR_SANITIZER_OWNS_MALLOC
   GTEST_SKIP() << "timing is meaningless under sanitizers";
 #endif
   SampleGenerator g;

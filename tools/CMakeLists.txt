@@ -15,4 +15,11 @@ target_link_libraries(stereoretarget PRIVATE sr_runtime sr_alloc_hooks)
 # also builds it against the installed package (tests/test_install.cpp).
 add_executable(embed_example embed_example.c)
 target_link_libraries(embed_example PRIVATE sr_shared)
+if(SR_SANITIZE AND CMAKE_C_COMPILER_ID STREQUAL "Clang")
+  # clang links the sanitizer runtimes statically into executables, and a C
+  # link leaves out their C++ part, which UBSan's vptr and function checks
+  # inside libstereoretarget need (GCC's runtimes are shared libraries).
+  target_link_options(embed_example PRIVATE -fsanitize-link-c++-runtime)
+  target_link_libraries(embed_example PRIVATE stdc++)
+endif()
 add_subdirectory(eval)

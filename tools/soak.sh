@@ -40,7 +40,8 @@ growth = s["peak_rss_mib"] - s.get("peak_rss_mib_at_frame_300", float("nan"))
 print(f"soak: {s['frames']} of {frames} frames in {wall:.1f} s ({s['frames'] / wall:.1f} fps), method {s['method']}")
 print(f"soak: peak RSS {s['peak_rss_mib']:.2f} MiB, at frame 300 {s.get('peak_rss_mib_at_frame_300', -1):.2f} MiB "
       f"(growth {growth:.2f} MiB); steady-state allocations {s['steady_state_allocations']}")
-print(f"soak: windows {solver.get('windows', 0)}, fallback windows {solver.get('fallback_windows', 0)}, "
+reasons = ", ".join(f"{k[9:]} {v}" for k, v in solver.items() if k.startswith("fallback_") and k != "fallback_windows" and v)
+print(f"soak: windows {solver.get('windows', 0)}, fallback windows {solver.get('fallback_windows', 0)} ({reasons}), "
       f"scene cuts {s['scene_cuts']}, decode errors {s['input']['decode_errors']}")
 ok = (s["frames"] == frames and solver.get("fallback_windows", 0) == 0 and s["steady_state_allocations"] == 0
       and growth <= 2.0)

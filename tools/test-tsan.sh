@@ -9,6 +9,6 @@ tools/install-deps.sh
 cmake -S . -B build-tsan -G Ninja -DSR_TSAN=ON -DSR_BUILD_BENCHMARKS=OFF >/dev/null
 ninja -C build-tsan stereoretarget stereoretarget-sample test_decode_stage test_replay test_faults test_render_fast
 # halt_on_error: a race fails the test that found it.
-TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" \
+TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$PWD/tools/tsan.supp" \
   ctest --test-dir build-tsan --output-on-failure -j2 --timeout 900 \
   -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.|Renderer\.SameBitsOnAnyThread)'

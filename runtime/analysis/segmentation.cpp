@@ -27,7 +27,15 @@ inline uint64_t pack(int a, int b) { return static_cast<uint32_t>(a) | static_ca
 // form the compiler vectorises (the saliency term is multiplied by its weight,
 // which is 0 by default: the same integers as dist()). Integer only, so
 // the AVX2 clone gives the same numbers as the baseline one.
-__attribute__((target_clones("avx2", "default"))) void row_dist(const uint8_t* const a[kFeatures], int ia, const uint8_t* const b[kFeatures], int ib, int len, int lq,
+// The thread sanitizer's runtime is not initialised yet when the dynamic
+// loader runs an ifunc resolver (the resolver is instrumented and crashes),
+// so TSan builds (SR_NO_IFUNC) keep the default clone only.
+#ifdef SR_NO_IFUNC
+#define SR_ROW_DIST_CLONES
+#else
+#define SR_ROW_DIST_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+SR_ROW_DIST_CLONES void row_dist(const uint8_t* const a[kFeatures], int ia, const uint8_t* const b[kFeatures], int ib, int len, int lq,
               int sq, int32_t* out) {
   const uint8_t *a0 = a[0] + ia, *a1 = a[1] + ia, *a2 = a[2] + ia, *a3 = a[3] + ia;
   const uint8_t *b0 = b[0] + ib, *b1 = b[1] + ib, *b2 = b[2] + ib, *b3 = b[3] + ib;
