@@ -91,7 +91,10 @@ TEST_P(SignalAtFrame, LeavesAValidFileOfWhatWasWritten) {
 INSTANTIATE_TEST_SUITE_P(Faults, SignalAtFrame,
                          ::testing::Values(SignalCase{"linear", "sigint", 130}, SignalCase{"linear", "sigterm", 143},
                                            SignalCase{"floating", "sigint", 130},
-                                           SignalCase{"floating", "sigterm", 143}));
+                                           SignalCase{"floating", "sigterm", 143}),
+                         [](const ::testing::TestParamInfo<SignalCase>& info) {
+                           return std::string(info.param.method) + "_" + info.param.signal;
+                         });
 
 // A signal from outside, at moments drawn from a fixed seed: whenever it
 // lands, the run ends with 130 and a valid file of what it says, or (if it

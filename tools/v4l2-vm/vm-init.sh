@@ -41,13 +41,15 @@ mount -t tmpfs tmpfs /ov && mkdir /ov/up /ov/work /ov/root &&
 mount -t overlay overlay -o lowerdir=/host,upperdir=/ov/up,workdir=/ov/work /ov/root ||
     { echo "V4L2VM: overlay failed"; result 125; }
 H=/ov/root
-mount -t proc proc $H/proc && mount -t sysfs sysfs $H/sys && mount --bind /dev $H/dev &&
-mount -t tmpfs tmpfs $H/tmp || { echo "V4L2VM: mounts in the chroot failed"; result 125; }
+# The host's /tmp stays visible in the chroot (a build tree may live there:
+# CI clones anywhere); writes to it land in the overlay's tmpfs like any other.
+mount -t proc proc $H/proc && mount -t sysfs sysfs $H/sys && mount --bind /dev $H/dev ||
+    { echo "V4L2VM: mounts in the chroot failed"; result 125; }
 mkdir -p /dev/shm && mount -t tmpfs tmpfs /dev/shm
 [ -f /payload/cmd.sh ] || { echo "V4L2VM: no /payload/cmd.sh"; result 125; }
-cp /payload/cmd.sh $H/tmp/v4l2vm-cmd.sh
+cp /payload/cmd.sh $H/v4l2vm-cmd.sh
 echo V4L2VM-CMD-BEGIN
-HOME=/root LANG=C.UTF-8 chroot $H /bin/sh /tmp/v4l2vm-cmd.sh
+HOME=/root LANG=C.UTF-8 chroot $H /bin/sh /v4l2vm-cmd.sh
 rc=$?
 echo V4L2VM-CMD-END
 result $rc
