@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "io/av_util.h"
+#include "platform/stop_signal.h"
 
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer)
@@ -275,6 +276,7 @@ struct DisplayOutput::Impl {
     SdlLeaksExempt exempt;  // the first key loads Xlib's input-method module
     SDL_Event e;
     while (SDL_PollEvent(&e)) handle(e);
+    stop_on_signal();
   }
 
   // Waits for an event at most `ms` milliseconds and handles what came.
@@ -285,6 +287,13 @@ struct DisplayOutput::Impl {
       handle(e);
       pump();
     }
+    stop_on_signal();
+  }
+
+  // SIGINT / SIGTERM (SDL's own handlers are off) end every wait like the
+  // quit key, paused or not, so a stop request never waits for the user.
+  void stop_on_signal() {
+    if (platform::stop_signal() != 0) quit = true;
   }
 
   // ---- video -------------------------------------------------------------

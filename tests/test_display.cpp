@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -22,6 +23,7 @@
 #include "io/video_reader.h"
 #include "platform/alloc_counter.h"
 #include "tests/test_support.h"
+#include "platform/stop_signal.h"
 #include "tests/xvfb_support.h"
 
 extern "C" {
@@ -561,6 +563,29 @@ TEST_F(display_xvfb, PauseBlocksUntilResumedAndQuitWhilePausedReturns) {
   ASSERT_TRUE(out.show(frame, nullptr, 100).is_ok());
   EXPECT_LT(seconds(t0, Clock::now()), 0.05);
   EXPECT_EQ(out.stats().frames_shown, 3);
+}
+
+// SIGINT while paused: the stop request ends the wait like q (a paused
+// player must not hold a Ctrl-C until someone presses space).
+TEST_F(display_xvfb, StopSignalWhilePausedReturns) {
+  Image420 frame;
+  make_quadrants(frame, 640, 360);
+  DisplayOutput out;
+  ASSERT_TRUE(out.open(settings_for({640, 360}, {640, 360}, "signal")).is_ok());
+  ASSERT_TRUE(out.show(frame, nullptr, 0).is_ok());
+  push_key(SDLK_SPACE);
+  std::thread stopper([] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(400));
+    platform::request_stop(SIGINT);
+  });
+  const auto t0 = Clock::now();
+  ASSERT_TRUE(out.show(frame, nullptr, 1).is_ok());
+  const double waited = seconds(t0, Clock::now());
+  stopper.join();
+  platform::clear_stop();
+  EXPECT_GE(waited, 0.35);
+  EXPECT_LT(waited, 1.5);
+  EXPECT_TRUE(out.quit_requested());
 }
 
 TEST_F(display_xvfb, EscapeAndWindowCloseQuit) {
