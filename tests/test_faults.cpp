@@ -8,7 +8,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
-#include <regex>
+#include <cctype>
 
 #include "tests/test_support.h"
 
@@ -28,10 +28,15 @@ test::CommandResult retarget(const std::string& env, const std::string& args) {
 json read_json(const std::string& path) { return json::parse(test::read_file(path)); }
 
 // The K of "... holds its first K frames" (-1 if absent).
+// (No std::regex: GCC 12 under the sanitizers warns inside <regex>.)
 int64_t frames_claimed(const std::string& stderr_text) {
-  std::smatch m;
-  if (!std::regex_search(stderr_text, m, std::regex("holds its first ([0-9]+) frames"))) return -1;
-  return std::stoll(m[1]);
+  const std::string key = "holds its first ";
+  const std::size_t at = stderr_text.find(key);
+  if (at == std::string::npos) return -1;
+  std::size_t end = at + key.size();
+  while (end < stderr_text.size() && std::isdigit(static_cast<unsigned char>(stderr_text[end]))) ++end;
+  if (end == at + key.size() || stderr_text.compare(end, 7, " frames") != 0) return -1;
+  return std::stoll(stderr_text.substr(at + key.size(), end - at - key.size()));
 }
 
 // One stderr line, starting with the program's prefix.

@@ -72,9 +72,10 @@ scratch=$(mktemp -d /tmp/sr-fuzz.XXXXXX)
 shm=$(mktemp -d /dev/shm/sr-fuzz.XXXXXX)
 export SR_FUZZ_SCRATCH="$shm"
 trap 'rm -rf "$scratch" "$shm"' EXIT
-failed=0
-summary=()
-for t in "${targets[@]}"; do
+# One target: its regressions, then the fuzzing run. Writes its summary line
+# to $scratch/$t.summary and $scratch/$t.failed on a failure.
+run_target() {
+  local t=$1 bin dir regressions rc execs rate last cov ft verdict keep
   bin="$build/bin/$t"
   dir="$scratch/$t"
   mkdir -p "$dir/corpus" "$dir/artifacts"
@@ -96,9 +97,9 @@ for t in "${targets[@]}"; do
          >"$dir/regressions.log" 2>&1; then
       echo "fuzz: $t: a regression input fails again:" >&2
       tail -n 40 "$dir/regressions.log" >&2
-      summary+=("$(printf '%-26s regressions (%d) FAIL' "$t" ${#regressions[@]})")
-      failed=1
-      continue
+      printf '%-26s regressions (%d) FAIL\n' "$t" ${#regressions[@]} > "$scratch/$t.summary"
+      touch "$scratch/$t.failed"
+      return
     fi
   fi
 
@@ -117,7 +118,7 @@ for t in "${targets[@]}"; do
   verdict=PASS
   if [ "$rc" -ne 0 ] || [ -n "$(ls -A "$dir/artifacts")" ]; then
     verdict=FAIL
-    failed=1
+    touch "$scratch/$t.failed"
     keep="$root/$build/fuzz-artifacts/$t"
     mkdir -p "$keep"
     cp -r "$dir/artifacts/." "$keep/" 2>/dev/null || true
@@ -125,10 +126,25 @@ for t in "${targets[@]}"; do
     echo "fuzz: $t failed (exit $rc); log and crashing inputs in $keep:" >&2
     grep -E 'ERROR|SUMMARY|runtime error|Test unit written|deadly signal|timeout' "$dir/fuzz.log" | head -n 20 >&2 || true
   fi
-  summary+=("$(printf '%-26s %4s s  %9s execs  %7s exec/s  cov %6s  ft %6s  %s' "$t" "$seconds" "${execs:-?}" \
-              "${rate:-?}" "${cov:-?}" "${ft:-?}" "$verdict")")
+  printf '%-26s %4s s  %9s execs  %7s exec/s  cov %6s  ft %6s  %s\n' "$t" "$seconds" "${execs:-?}" \
+    "${rate:-?}" "${cov:-?}" "${ft:-?}" "$verdict" > "$scratch/$t.summary"
+}
+
+# libFuzzer runs one process on one core: two targets at a time use both
+# cores (each still gets its full time budget).
+pids=()
+for t in "${targets[@]}"; do
+  run_target "$t" &
+  pids+=($!)
+  if [ ${#pids[@]} -eq 2 ]; then
+    wait "${pids[@]}" || true
+    pids=()
+  fi
 done
+[ ${#pids[@]} -eq 0 ] || wait "${pids[@]}" || true
+failed=0
+for t in "${targets[@]}"; do [ ! -e "$scratch/$t.failed" ] || failed=1; done
 
 echo "fuzz: $seconds s per target, -seed=1 (logs: $build/fuzz-logs/)"
-printf '%s\n' "${summary[@]}"
+for t in "${targets[@]}"; do cat "$scratch/$t.summary" 2>/dev/null || echo "$t: no result FAIL"; done
 exit $failed
