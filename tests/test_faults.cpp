@@ -138,6 +138,21 @@ TEST(Faults, SignalsAtRandomMomentsLeaveValidFiles) {
   }
 }
 
+// One interrupt delivered twice (the terminal or timeout(1) signals the
+// process and its group) is still one clean stop, not a kill.
+TEST(Faults, SignalDeliveredTwiceIsStillACleanStop) {
+  const std::string dir = test::scratch_dir();
+  const std::string in = test::make_sample(dir, "--size 320x180 --frames 300 --fps 30 --layout sbs --audio --pan 1");
+  const std::string out = dir + "/out.mkv";
+  const auto r = run(bin("stereoretarget") + " --quiet -i " + in + " --aspect 4:3 --method floating -o " + out +
+                     " & p=$!; sleep 1.5; kill -INT $p; kill -INT $p; wait $p");
+  EXPECT_EQ(r.exit_code, 130) << r.stderr_text;
+  expect_one_error_line(r.stderr_text, "interrupted by SIGINT");
+  const int64_t frames = frames_claimed(r.stderr_text);
+  EXPECT_GT(frames, 0) << r.stderr_text;
+  expect_valid_truncated_file(out, frames);
+}
+
 // NaN in one frame's significance: the windows holding it fall back to the
 // linear method, the others are solved, every frame comes out.
 TEST(Faults, NanSignificanceFallsBackForItsWindowsOnly) {
