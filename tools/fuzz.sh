@@ -56,7 +56,7 @@ done
 # warp (Eigen) is not ten times slower than it need be.
 build_start=$(date +%s)
 CC=clang-14 CXX=clang++-14 cmake -S . -B "$build" -G Ninja \
-  -DCMAKE_BUILD_TYPE=Fuzz -DCMAKE_C_FLAGS_FUZZ="-O2 -g" -DCMAKE_CXX_FLAGS_FUZZ="-O2 -g" \
+  -DCMAKE_BUILD_TYPE=Fuzz -DCMAKE_C_FLAGS_FUZZ="-O1 -g1" -DCMAKE_CXX_FLAGS_FUZZ="-O1 -g1" \
   -DCMAKE_C_FLAGS="-fsanitize=fuzzer-no-link" -DCMAKE_CXX_FLAGS="-fsanitize=fuzzer-no-link" \
   -DSR_SANITIZE=ON -DSR_BUILD_FUZZERS=ON -DSR_BUILD_TESTS=OFF -DSR_BUILD_BENCHMARKS=OFF >/dev/null
 ninja -C "$build" -j"$jobs" "${targets[@]}"

@@ -4,7 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/install-deps.sh
-cmake -S . -B build-sanitize -G Ninja -DSR_SANITIZE=ON -DSR_BUILD_BENCHMARKS=OFF >/dev/null
+# -O1 -g1 (line tables): what the sanitizers recommend, and half the compile
+# time of -O2 -g, which CI's 30 minutes need; reports keep file:line.
+cmake -S . -B build-sanitize -G Ninja -DSR_SANITIZE=ON -DSR_BUILD_BENCHMARKS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" >/dev/null
 ninja -C build-sanitize
 # alloc_dealloc_mismatch=0: several test programs replace operator new with
 # malloc (to count allocations) but not every overload, so ASan sees its own

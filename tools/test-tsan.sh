@@ -6,7 +6,9 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/install-deps.sh
-cmake -S . -B build-tsan -G Ninja -DSR_TSAN=ON -DSR_BUILD_BENCHMARKS=OFF >/dev/null
+# -O1 -g1: as tools/test-sanitize.sh (half the compile time of -O2 -g).
+cmake -S . -B build-tsan -G Ninja -DSR_TSAN=ON -DSR_BUILD_BENCHMARKS=OFF -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" >/dev/null
 ninja -C build-tsan stereoretarget stereoretarget-sample test_decode_stage test_replay test_faults test_render_fast
 # halt_on_error: a race fails the test that found it.
 TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$PWD/tools/tsan.supp" \
