@@ -365,7 +365,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         why += closed.is_ok() ? "; '" + cl.output + "' holds its first " + std::to_string(frames_out) + " frames"
                               : "; could not finalise '" + cl.output + "': " + closed.message();
     }
-    return Status(loop_error.is_ok() ? StatusCode::kAgain : loop_error.code(), why);
+    return Status(loop_error.is_ok() ? StatusCode::kCancelled : loop_error.code(), why);
   }
   // Steady state ends with the input; flushing the encoders may allocate.
   const int64_t steady_state_allocations = platform::alloc_counter_count();

@@ -15,6 +15,7 @@ enum class StatusCode {
   kUnsupported,      // a valid input we do not handle
   kNoMemory,         // a pool is full or a size exceeds a limit
   kInternal,         // a bug or a library failure
+  kCancelled,        // stopped on request: a signal, the user's quit
 };
 
 class Status {
