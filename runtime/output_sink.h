@@ -27,7 +27,6 @@ struct SinkSettings {
   Rational time_base{1, 25};       // of the pts given to write_video
   const AVCodecParameters* audio = nullptr;
   Rational audio_time_base{1, 48000};
-  int crf = 18;
   int encode_threads = 1;
 };
 

@@ -207,6 +207,16 @@ struct RoundTripCase {
 
 class V4l2RoundTrip : public V4l2Device, public ::testing::WithParamInterface<RoundTripCase> {};
 
+// Runs `command` with /bin/sh -c in a child process; its pid (-1 on failure).
+pid_t spawn_shell(const std::string& command) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
 TEST_P(V4l2RoundTrip, EveryFrameComesBackExactInOrderWithoutAllocating) {
   const RoundTripCase c = GetParam();
   std::mt19937 rng(static_cast<unsigned>(c.size.width * 31 + c.size.height + c.frames));
@@ -590,12 +600,8 @@ TEST_P(V4l2Cli, CapturedFramesEqualTheY4mOfTheSameCommand) {
 
   const std::string command = test::bin("stereoretarget") + " " + args + " -o v4l2:" + kLoop + " > " + dir +
                               "/out.txt 2> " + dir + "/err.txt";
-  const pid_t pid = fork();
+  const pid_t pid = spawn_shell(command);
   ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
   // The capture side appears with the CLI's first frame.
   Capture cap;
   std::string started = "not started";
@@ -669,12 +675,8 @@ TEST_F(V4l2Device, CliStopsCleanlyOnSigintAndFreesTheDevice) {
   const std::string command = "exec " + test::bin("stereoretarget") + " -i " + clip +
                               " --aspect 4:3 --method linear -o v4l2:" + kLoop + " > " + dir + "/out.txt 2> " + dir +
                               "/err.txt";
-  const pid_t pid = fork();
+  const pid_t pid = spawn_shell(command);
   ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
   // Wait for the CLI's frames to flow (its output makes the capture side ready).
   Capture cap;
   std::string started = "not started";
