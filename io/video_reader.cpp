@@ -1,5 +1,6 @@
 #include "io/video_reader.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstring>
@@ -46,6 +47,13 @@ struct VideoReader::Impl {
   std::array<AVPacket*, kAudioRing> ring{};
   int ring_head = 0, ring_count = 0;
   int64_t dropped_audio = 0;
+  // Audio timestamps that repeat or step back (two streams spliced, a clock
+  // reset) are shifted to follow on from the last packet: every later packet
+  // keeps that shift, so the audio stays contiguous, as the video does.
+  int64_t audio_shift = 0;
+  int64_t audio_last_dts = AV_NOPTS_VALUE;
+  int64_t audio_last_duration = 0;
+  int64_t restamped_audio = 0;  // times the shift changed
 
   int64_t decode_errors = 0;
   int64_t refitted_frames = 0;  // frames of another size than the first, fitted into it
@@ -75,7 +83,24 @@ struct VideoReader::Impl {
     if (first_error.empty()) first_error = what;
   }
 
+  void restamp_audio(AVPacket* p) {
+    if (p->dts == AV_NOPTS_VALUE) p->dts = p->pts;
+    if (p->dts == AV_NOPTS_VALUE) return;
+    int64_t dts = p->dts + audio_shift;
+    if (audio_last_dts != AV_NOPTS_VALUE && dts <= audio_last_dts) {
+      const int64_t next = audio_last_dts + std::max<int64_t>(1, audio_last_duration);
+      audio_shift += next - dts;
+      dts = next;
+      ++restamped_audio;
+    }
+    if (p->pts != AV_NOPTS_VALUE) p->pts += audio_shift;
+    p->dts = dts;
+    audio_last_dts = dts;
+    audio_last_duration = p->duration;
+  }
+
   void queue_audio(AVPacket* p) {
+    restamp_audio(p);
     if (ring_count == kAudioRing) {
       av_packet_unref(ring[ring_head]);
       ring_head = (ring_head + 1) % kAudioRing;
@@ -379,6 +404,7 @@ Status VideoReader::drain_audio() {
 }
 
 int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio; }
+int64_t VideoReader::restamped_audio() const { return impl_->restamped_audio; }
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }

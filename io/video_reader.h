@@ -53,6 +53,9 @@ class VideoReader {
   // It never drops a packet.
   Status drain_audio();
   int64_t dropped_audio_packets() const;
+  // Times the audio timestamps repeated or stepped back and were shifted to
+  // follow on from the last packet (the shift stays for the rest).
+  int64_t restamped_audio() const;
   // Packets or frames the decoder rejected and read_video() skipped.
   int64_t decode_errors() const;
   // Frames the decoder has handed out so far.

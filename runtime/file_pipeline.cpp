@@ -399,6 +399,9 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
          size_text(info.size));
   if (readers[0].dropped_audio_packets() > 0)
     warn(std::to_string(readers[0].dropped_audio_packets()) + " audio packets were dropped");
+  if (readers[0].restamped_audio() > 0)
+    warn("the audio timestamps stepped back " + std::to_string(readers[0].restamped_audio()) +
+         " time(s); the audio after each step was shifted to follow on");
 
   if (!cl.stats_json.empty()) {
     const RetargetStats& rs = retargeter.stats();
@@ -423,6 +426,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                       {"fps", info.frame_rate.to_double()},
                       {"decode_errors", decode_errors},
                       {"refitted_frames", refitted_frames},
+                      {"restamped_audio", readers[0].restamped_audio()},
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},
                        {"eye_size", {geometry.eye.display.width, geometry.eye.display.height}},

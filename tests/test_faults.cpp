@@ -8,6 +8,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <random>
+#include <sstream>
 #include <cctype>
 
 #include "tests/test_support.h"
@@ -251,6 +252,22 @@ TEST_P(BadInputRow, GetsWhatTheTableSays) {
   } else {
     EXPECT_EQ(test::probe_video_frames(out), c.frames);
   }
+  if (std::string(c.name) == "audio_timestamps_go_back") {
+    // Both halves of the audio are there, one after the other, increasing.
+    const auto times = run("ffprobe -v error -select_streams a:0 -show_entries packet=pts_time -of csv=p=0 " + out);
+    std::istringstream lines(times.stdout_text);
+    double last = -1, t = 0;
+    int packets = 0;
+    while (lines >> t) {
+      EXPECT_GT(t, last) << "packet " << packets;
+      last = t;
+      ++packets;
+    }
+    const auto in_packets = run("ffprobe -v error -select_streams a:0 -show_entries packet=pts_time -of csv=p=0 " +
+                                dir + "/in.ts | grep -c '^[0-9]'");  // (packets with side data add a blank line)
+    EXPECT_EQ(packets, std::stoi(in_packets.stdout_text));
+    EXPECT_EQ(read_json(dir + "/stats.json")["input"]["restamped_audio"], 1);
+  }
   if (std::string(c.name) == "variable_frame_rate") {
     // Every frame keeps its time.
     const std::string times = "ffprobe -v error -select_streams v:0 -show_entries packet=pts_time -of csv=p=0 ";
@@ -295,6 +312,11 @@ INSTANTIATE_TEST_SUITE_P(
         InputCase{"timestamps_go_back",
                   FF "-frames:v 15 -c:v libx264 -an -f mpegts $D/a.ts && cat $D/a.ts $D/a.ts > $D/in.ts",
                   "--in-layout sbs", 0, 30, "", "ts"},
+        // The same with audio: its clock steps back too. The audio after the
+        // step is shifted to follow on (one warning), so the muxer takes it.
+        InputCase{"audio_timestamps_go_back",
+                  FF "-frames:v 15 -c:v libx264 -c:a aac -f mpegts $D/a.ts && cat $D/a.ts $D/a.ts > $D/in.ts",
+                  "--in-layout sbs", 0, 30, "the audio timestamps stepped back 1 time(s)", "ts"},
         // Cut at 60 %: what decodes comes out, the run ends normally.
         InputCase{"truncated_middle",
                   "size=$(stat -c %s $S) && head -c $((size * 6 / 10)) $S > $D/in.mkv", "", 0, 0, ""}),
