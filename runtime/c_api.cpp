@@ -1,5 +1,6 @@
 // The C interface (stereoretarget.h) over the Retargeter.
 #include <cstring>
+#include <exception>
 #include <new>
 #include <string>
 
@@ -39,6 +40,37 @@ bool copy_picture(const sr_picture& in, sr::Image420& out) {
   return true;
 }
 
+// No exception may cross the C interface (a C caller cannot catch it, and
+// unwinding through C frames is undefined): every entry point runs its body
+// here. Out of memory becomes SR_ENOMEM, anything else SR_EINTERNAL, with
+// the message kept where sr_error_message / sr_open_error read it.
+template <typename Body>
+int guarded(std::string* error, Body&& body) noexcept {
+  try {
+    return body();
+  } catch (const std::bad_alloc&) {
+    try {
+      if (error) *error = "out of memory";
+    } catch (...) {
+    }
+    return SR_ENOMEM;
+  } catch (const std::exception& e) {
+    try {
+      if (error) *error = std::string("internal error: ") + e.what();
+    } catch (...) {
+    }
+    return SR_EINTERNAL;
+  } catch (...) {
+    try {
+      if (error) *error = "internal error: unknown exception";
+    } catch (...) {
+    }
+    return SR_EINTERNAL;
+  }
+}
+
+int no_context() { return SR_EINVAL; }
+
 }  // namespace
 
 extern "C" {
@@ -48,7 +80,7 @@ void sr_default_settings(sr_settings* settings) {
   settings->eyes = 2;
 }
 
-int sr_open(const sr_settings* settings, sr_context** out) {
+static int open_unguarded(const sr_settings* settings, sr_context** out) {
   *out = nullptr;
   g_open_error.clear();
   if (!settings || settings->eyes < 1 || settings->eyes > 2) {
@@ -107,9 +139,16 @@ int sr_open(const sr_settings* settings, sr_context** out) {
   return SR_OK;
 }
 
+int sr_open(const sr_settings* settings, sr_context** out) {
+  if (!out) return SR_EINVAL;
+  *out = nullptr;
+  return guarded(&g_open_error, [&] { return open_unguarded(settings, out); });
+}
+
 const char* sr_open_error(void) { return g_open_error.c_str(); }
 
 void sr_output_size(const sr_context* ctx, int* width, int* height, int* eye_width, int* eye_height) {
+  if (!ctx) return;
   const sr::OutputGeometry& g = ctx->retargeter.output_geometry();
   if (width) *width = g.packed.width;
   if (height) *height = g.packed.height;
@@ -117,37 +156,52 @@ void sr_output_size(const sr_context* ctx, int* width, int* height, int* eye_wid
   if (eye_height) *eye_height = g.eye.stored.height;
 }
 
-int sr_latency_frames(const sr_context* ctx) { return ctx->retargeter.latency_frames(); }
+int sr_latency_frames(const sr_context* ctx) { return ctx ? ctx->retargeter.latency_frames() : 0; }
 
 int sr_send_frame(sr_context* ctx, const sr_picture* left, const sr_picture* right) {
-  sr::Image420 *l = nullptr, *r = nullptr;
-  const sr::Status s = ctx->retargeter.input_slot(&l, &r);
-  if (!s.is_ok()) return fail(ctx, s);
-  if (!left || !copy_picture(*left, *l) || (r && (!right || !copy_picture(*right, *r))))
-    return fail(ctx, sr::invalid_argument("a picture is missing or does not have the eye size given at open"));
-  return fail(ctx, ctx->retargeter.commit_input(left->pts));
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] {
+    sr::Image420 *l = nullptr, *r = nullptr;
+    const sr::Status s = ctx->retargeter.input_slot(&l, &r);
+    if (!s.is_ok()) return fail(ctx, s);
+    if (!left || !copy_picture(*left, *l) || (r && (!right || !copy_picture(*right, *r))))
+      return fail(ctx, sr::invalid_argument("a picture is missing or does not have the eye size given at open"));
+    return fail(ctx, ctx->retargeter.commit_input(left->pts));
+  });
 }
 
 int sr_receive_frame(sr_context* ctx, sr_picture* out) {
-  const sr::Image420* frame = nullptr;
-  int64_t pts = 0;
-  const sr::Status s = ctx->retargeter.pull(&frame, &pts);
-  if (!s.is_ok()) return fail(ctx, s);
-  // The picture is read-only for the caller; the C struct has no const.
-  auto* image = const_cast<sr::Image420*>(frame);
-  for (int p = 0; p < sr::Image420::kPlanes; ++p) {
-    out->data[p] = image->data(p);
-    out->stride[p] = image->stride(p);
-  }
-  out->width = frame->width();
-  out->height = frame->height();
-  out->pts = pts;
-  return SR_OK;
+  if (!ctx || !out) return no_context();
+  return guarded(&ctx->error, [&] {
+    const sr::Image420* frame = nullptr;
+    int64_t pts = 0;
+    const sr::Status s = ctx->retargeter.pull(&frame, &pts);
+    if (!s.is_ok()) return fail(ctx, s);
+    // The picture is read-only for the caller; the C struct has no const.
+    auto* image = const_cast<sr::Image420*>(frame);
+    for (int p = 0; p < sr::Image420::kPlanes; ++p) {
+      out->data[p] = image->data(p);
+      out->stride[p] = image->stride(p);
+    }
+    out->width = frame->width();
+    out->height = frame->height();
+    out->pts = pts;
+    return SR_OK;
+  });
 }
 
-int sr_flush(sr_context* ctx) { return fail(ctx, ctx->retargeter.flush()); }
+int sr_flush(sr_context* ctx) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] { return fail(ctx, ctx->retargeter.flush()); });
+}
 
-void sr_reset(sr_context* ctx) { ctx->retargeter.reset(); }
+void sr_reset(sr_context* ctx) {
+  if (!ctx) return;
+  guarded(&ctx->error, [&] {
+    ctx->retargeter.reset();
+    return SR_OK;
+  });
+}
 
 void sr_close(sr_context** ctx) {
   if (!ctx || !*ctx) return;

@@ -15,6 +15,10 @@ foreach(source ${SR_TEST_SOURCES})
   if(name MATCHES "^test_alloc")
     target_link_libraries(${name} PRIVATE sr_alloc_hooks)
   endif()
+  # The C interface is tested through the shared library a player links.
+  if(name STREQUAL "test_c_api")
+    target_link_libraries(${name} PRIVATE sr_shared)
+  endif()
   target_compile_definitions(${name} PRIVATE
     SR_BIN_DIR="${CMAKE_BINARY_DIR}/bin" SR_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     SR_SHARED_DATA_DIR="${PROJECT_SOURCE_DIR}/../shared/data/stereo"
