@@ -439,7 +439,9 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     if (is_warp_method(*method)) {
       const double windows = static_cast<double>(std::max<int64_t>(1, rs.windows));
       stats["analysis"] = {{"regions_per_frame", static_cast<double>(rs.regions_total) / frames_out},
-                           {"fallback_windows", rs.degenerate_windows}};
+                           {"fallback_windows", rs.degenerate_windows},
+                           {"degenerate_frames_uniform", rs.degenerate_frames_uniform},
+                           {"degenerate_frames_filled", rs.degenerate_frames_filled}};
       stats["solver"] = {{"windows", rs.windows},
                          {"iterations_mean", rs.iterations_total / windows},
                          {"iterations_max", rs.iterations_max},
@@ -453,6 +455,12 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                          {"fold_repairs", rs.fold_repairs},
                          {"coverage_repairs", rs.coverage_repairs}};
       if (cl.solver_check) stats["solver"]["error_px_max"] = rs.error_px_max;
+      nlohmann::json records = nlohmann::json::array();
+      for (int i = 0; i < rs.fallback_records_kept; ++i)
+        records.push_back({{"first_frame", rs.fallback_records[i].first_frame},
+                           {"frames", rs.fallback_records[i].frames},
+                           {"reason", rs.fallback_records[i].reason}});
+      stats["solver"]["fallback_list"] = std::move(records);
     }
     // Counted from frame kWarmupFrames to the end of the input (platform/alloc_counter.h).
     stats["steady_state_allocations"] = steady_state_allocations;

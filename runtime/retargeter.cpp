@@ -255,6 +255,8 @@ Status Retargeter::commit_input(int64_t pts) {
                                         &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
                                         &analysis));
   stats_.regions_total += analysis.regions;
+  stats_.degenerate_frames_uniform += analysis.uniform ? 1 : 0;
+  stats_.degenerate_frames_filled += analysis.filled ? 1 : 0;
   if (index == platform::fault_plan().nan_significance_frame) {
     // Injected fault (docs/FAULTS.md): the solver must notice and fall back.
     slot.significance[0].quad_significance[0] = std::numeric_limits<float>::quiet_NaN();
@@ -287,6 +289,14 @@ Status Retargeter::solve_window(bool final_window) {
     if (reason == "nan") ++stats_.nan_windows;
     if (reason == "fold") ++stats_.fold_windows;
     if (reason == "coverage") ++stats_.coverage_windows;
+    if (stats_.fallback_records_kept < RetargetStats::kMaxFallbackRecords) {
+      // The ring holds ring_count_ frames from its head; the window starts at
+      // the first frame not yet ready.
+      FallbackRecord& record = stats_.fallback_records[stats_.fallback_records_kept++];
+      record.first_frame = frame_index_ - ring_count_ + ready_;
+      record.frames = frames;
+      record.reason = report.fallback_reason;
+    }
   }
   stats_.iterations_total += report.iterations;
   stats_.iterations_max = std::max<int64_t>(stats_.iterations_max, report.iterations);

@@ -78,6 +78,13 @@ struct OutputGeometry {
 // source, or `right` of a mono source.
 Status resolve_output_geometry(const RetargetSettings& settings, OutputGeometry* out);
 
+// One window that fell back to the linear method: where, how long, why.
+struct FallbackRecord {
+  int64_t first_frame = 0;  // input frame index of the window's first frame
+  int frames = 0;
+  const char* reason = "";  // WindowReport::fallback_reason (a static string)
+};
+
 struct RetargetStats {
   int64_t frames_in = 0, frames_out = 0;
   double analysis_seconds = 0;  // significance stage and scene cuts
@@ -93,6 +100,13 @@ struct RetargetStats {
   double residual_max = 0, error_px_max = 0;
   int64_t fold_repairs = 0, coverage_repairs = 0;
   int64_t regions_total = 0;  // analysis regions summed over frames
+  // Frames the analysis called degenerate (clarification 10), by reason.
+  int64_t degenerate_frames_uniform = 0, degenerate_frames_filled = 0;
+  // The first kMaxFallbackRecords fallback windows (fixed storage: the frame
+  // loop does not allocate); fallback_windows counts all of them.
+  static constexpr int kMaxFallbackRecords = 32;
+  std::array<FallbackRecord, kMaxFallbackRecords> fallback_records{};
+  int fallback_records_kept = 0;
 };
 
 class Retargeter {

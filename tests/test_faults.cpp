@@ -186,6 +186,16 @@ TEST(Faults, WindowsThatDoNotConvergeFallBackToLinear) {
   EXPECT_EQ(stats["frames"], 40);
   EXPECT_GT(stats["solver"]["windows"].get<int>(), 0);
   EXPECT_EQ(stats["solver"]["fallback_no_convergence"], stats["solver"]["windows"]);
+  // Each fallback window is listed with where it starts: 40 frames, W = 30,
+  // S = 8: windows at 0, 8 and the final one at 16 (24 frames).
+  const json& list = stats["solver"]["fallback_list"];
+  ASSERT_EQ(list.size(), 3u) << list.dump();
+  EXPECT_EQ(list[0]["first_frame"], 0);
+  EXPECT_EQ(list[0]["frames"], 30);
+  EXPECT_EQ(list[1]["first_frame"], 8);
+  EXPECT_EQ(list[2]["first_frame"], 16);
+  EXPECT_EQ(list[2]["frames"], 24);
+  EXPECT_EQ(list[2]["reason"], "no convergence");
   const auto linear = retarget("", "-i " + in + " --aspect 4:3 --method linear -o " + dir + "/linear.nut --record " +
                                        dir + "/linear.framecrc");
   ASSERT_EQ(linear.exit_code, 0) << linear.stderr_text;
