@@ -437,6 +437,32 @@ TEST(AnalysisDegenerate, UniformFrame) {
   EXPECT_TRUE(g[1].degenerate);
 }
 
+// One small bright object on a flat field is the opposite of uniform: the
+// test for clarification 10 must look at the most salient pixels, not at the
+// 95th percentile, which for an object under 5 % of the frame lies in the
+// background (a 20 000-frame soak lost 6 windows to this with three small
+// objects in view).
+TEST(AnalysisDegenerate, SmallObjectIsNotUniform) {
+  AnalysisSettings as;
+  as.grid = GridSpec{32, 18, 640, 360};
+  as.stored_width = 640, as.stored_height = 360, as.target_width = 480, as.target_height = 360;
+  SignificanceAnalyzer an;
+  ASSERT_TRUE(an.open(as).is_ok());
+  Image420 l, r;
+  l.allocate(640, 360), r.allocate(640, 360);
+  l.fill(120, 128, 128), r.fill(120, 128, 128);
+  // 48 x 48 (1 % of the frame), disparity 6.
+  for (int y = 160; y < 208; ++y)
+    for (int x = 300; x < 348; ++x) l.row(0, y)[x] = 230, r.row(0, y)[x - 6] = 230;
+  GridSignificance g[2];
+  g[0].allocate(as.grid), g[1].allocate(as.grid);
+  AnalysisFrameStats st;
+  for (int t = 0; t < 3; ++t) ASSERT_TRUE(an.analyze(l, &r, t, &g[0], &g[1], &st).is_ok());
+  EXPECT_FALSE(st.uniform);
+  EXPECT_FALSE(st.degenerate);
+  EXPECT_FALSE(g[0].degenerate);
+}
+
 TEST(AnalysisMono, RunsWithoutRightEye) {
   sample::SampleGenerator gen;
   ASSERT_TRUE(gen.open(small_clip(3, 1)).is_ok());

@@ -15,6 +15,9 @@ struct SignificanceAnalyzer::Impl {
   static constexpr int kColourBins = 1024;      // 4 luma x 16 x 16 chroma levels
   static constexpr int kEllipseSamples = 256;   // boundary points for distances
   static constexpr int kSaliencyBins = 256;     // histogram for the percentiles
+  // Clarification 10: the "most salient" end of the spread that tells a
+  // uniform frame (significance.h, uniform_spread).
+  static constexpr double kUniformTopQuantile = 0.995;
 
   AnalysisSettings s;
   bool opened = false;

@@ -690,9 +690,11 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
   }
   float spread = 0;
   for (int e = 0; e < eyes; ++e) {
-    const float p95 = percentile(eye[e].saliency.px.data(), n, 0.95);
+    // The top 0.5 %, not the 95th percentile: a few small objects cover
+    // less than 5 % of the frame, and then p95 is background.
+    const float top = percentile(eye[e].saliency.px.data(), n, kUniformTopQuantile);
     const float p50 = percentile(eye[e].saliency.px.data(), n, 0.50);
-    spread = std::max(spread, p95 - p50);
+    spread = std::max(spread, top - p50);
   }
   st.uniform = spread < s.uniform_spread;
   st.filled = static_cast<double>(filled) >= s.filled_fraction * eyes * n;

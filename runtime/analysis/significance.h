@@ -97,7 +97,7 @@ struct AnalysisSettings {
   double boundary_c = 2.7;
   double boundary_kappa = 60;
   // Clarification 10: degenerate when the saliency is nearly uniform (the
-  // 95th minus the 50th percentile of pixel saliency below uniform_spread),
+  // 99.5th minus the 50th percentile of pixel saliency below uniform_spread),
   // or significant objects (w > T_s) cover at least filled_fraction.
   double uniform_spread = 0.08;
   double filled_fraction = 0.6;
