@@ -158,6 +158,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   settings.frame_rate = info.frame_rate.to_double();
   settings.solver_cold = cl.solver_cold;
   settings.solver_check = cl.solver_check;
+  settings.grid_cols = cl.grid_cols;
+  settings.grid_rows = cl.grid_rows;
+  settings.window = cl.window;
+  settings.stride = cl.stride;
   settings.protect = cl.protect;
   settings.debug_dir = cl.debug_dir;
   settings.debug_every = cl.debug_every;

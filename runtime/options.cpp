@@ -102,13 +102,16 @@ const char* usage_text() {
          "                      -o OUT [--threads N] [--crf N] [--stats-json FILE] [--export-warp FILE]\n"
          "                      [--record FILE] [--verify FILE] [--quiet]\n"
          "                      [--protect T0-T1:X,Y,W,H]... [--debug-dir DIR [--debug-every N]]\n"
-         "                      [--solver-cold] [--solver-check] [--max-memory MiB]\n"
+         "                      [--solver-cold] [--solver-check] [--grid COLSxROWS] [--window W] [--stride S]\n"
+         "                      [--max-memory MiB]\n"
          "                      [--fullscreen] [--v4l2-format yuyv|yuv420] [--no-pace]\n"
          "  IN: a file, or - for standard input.\n"
          "  OUT: a file (.mkv .mp4 .mov .nut .y4m .png), - for yuv4mpeg on standard output,\n"
          "       display for a window (--aspect display follows its shape; keys: space pause,\n"
          "       o original/retargeted, q quit), or v4l2:/dev/videoN for a v4l2loopback webcam.\n"
-         "  --aspect and --size are per eye, in display geometry.\n";
+         "  --aspect and --size are per eye, in display geometry.\n"
+         "  --window W (default 30) frames are solved together and S (default 8) emitted\n"
+         "  per solve; a frame waits at most W - 1 frames. --grid: the mesh (default ~576 cells).\n";
 }
 
 Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
@@ -193,6 +196,21 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       SR_RETURN_IF_ERROR(value(&v));
       if (!parse_positive_int(v, &cl.max_memory_mib))
         return invalid_argument("--max-memory needs a positive number of MiB, not '" + v + "'");
+    } else if (arg == "--grid") {
+      SR_RETURN_IF_ERROR(value(&v));
+      Size grid;
+      if (!parse_size(v, &grid) || grid.width < 4 || grid.height < 4 || grid.width > 256 || grid.height > 256)
+        return invalid_argument("--grid needs COLSxROWS, each from 4 to 256 cells, not '" + v + "'");
+      cl.grid_cols = grid.width;
+      cl.grid_rows = grid.height;
+    } else if (arg == "--window") {
+      SR_RETURN_IF_ERROR(value(&v));
+      if (!parse_positive_int(v, &cl.window) || cl.window < 2 || cl.window > 120)
+        return invalid_argument("--window needs a whole number of frames from 2 to 120, not '" + v + "'");
+    } else if (arg == "--stride") {
+      SR_RETURN_IF_ERROR(value(&v));
+      if (!parse_positive_int(v, &cl.stride) || cl.stride > 120)
+        return invalid_argument("--stride needs a whole number of frames from 1 to 120, not '" + v + "'");
     } else if (arg == "--solver-cold") {
       cl.solver_cold = true;
     } else if (arg == "--solver-check") {
@@ -221,6 +239,9 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
   if (cl.inputs.empty()) return invalid_argument("no input: give -i IN");
   if (cl.output.empty()) return invalid_argument("no output: give -o OUT (a file, or - for standard output)");
   if (have_aspect == have_size) return invalid_argument("give exactly one of --aspect W:H and --size WxH");
+  if (cl.stride > cl.window)
+    return invalid_argument("--stride " + std::to_string(cl.stride) + " is longer than the window of " +
+                            std::to_string(cl.window) + " frames (--window)");
   if (cl.output == "display") {
     cl.output_kind = OutputKind::kDisplay;
   } else if (cl.output.rfind("v4l2:", 0) == 0) {

@@ -47,6 +47,9 @@ struct CommandLine {
   // Warp methods.
   bool solver_cold = false;   // --solver-cold: every window starts cold
   bool solver_check = false;  // --solver-check: also solve to convergence, report error_px_max
+  int grid_cols = 0, grid_rows = 0;  // --grid COLSxROWS (0: about 576 square cells, mesh.h default_grid)
+  int window = 30;            // --window W: frames per solve (the latency is W - 1 frames)
+  int stride = 8;             // --stride S: frames emitted per solve, 1 <= S <= W
   std::vector<ProtectRegion> protect;  // --protect T0-T1:X,Y,W,H (repeatable)
   std::string debug_dir;      // --debug-dir DIR
   int debug_every = 30;       // --debug-every N

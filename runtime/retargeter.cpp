@@ -66,6 +66,15 @@ Status Retargeter::open(const RetargetSettings& settings) {
   const bool warp = is_warp_method(settings.method);
   const GridSpec grid = grid_spec();
   const int cols = grid.cols, rows = grid.rows;
+  // A grid asked for (--grid) with cells under 4 display pixels is refused:
+  // the analysis (about 320 px on the long side) would have less than one
+  // sample per cell. (The default grid of a tiny eye is finer, and works.)
+  if (settings.grid_cols > 0 &&
+      (cols * 4 > settings.source_eye.display.width || rows * 4 > settings.source_eye.display.height))
+    return invalid_argument("a grid of " + std::to_string(cols) + "x" + std::to_string(rows) +
+                            " cells is too fine for an eye of " + std::to_string(settings.source_eye.display.width) +
+                            "x" + std::to_string(settings.source_eye.display.height) +
+                            " (cells of at least 4 pixels; see --grid)");
   change_pending_ = false;
   generation_ = geometry_generation_ = 0;
   last_source_ = nullptr;

@@ -276,6 +276,33 @@ TEST(Cli, FloatingWritesDebugPicturesAndSolverStats) {
   EXPECT_TRUE(stats["stage_ms_per_frame"].contains("analysis"));
 }
 
+// --window/--stride/--grid reach the solver: a 12-frame window has a latency
+// of 11 frames; 40 frames at W = 12, S = 4 are solved as windows at 0, 4,
+// ..., 28 and a final one at 32 (8 frames): 9 windows; the exported meshes
+// have the grid asked for. A grid too fine for the eye is one error line.
+TEST(Cli, WindowStrideAndGridAreOptions) {
+  const std::string dir = test::scratch_dir();
+  const std::string in = make_sample(dir, "--size 320x180 --frames 40 --layout sbs --pan 1");
+  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --window 12 --stride 4 --grid 16x9 -o " + dir +
+                          "/out.nut --stats-json " + dir + "/s.json --export-warp " + dir + "/w.jsonl");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const json stats = json::parse(test::read_file(dir + "/s.json"));
+  EXPECT_EQ(stats["frames"], 40);
+  EXPECT_EQ(stats["latency_frames"], 11);
+  EXPECT_EQ(stats["solver"]["windows"], 9);
+  EXPECT_EQ(stats["solver"]["fallback_windows"], 0);
+  const std::string warp = test::read_file(dir + "/w.jsonl");
+  const json header = json::parse(warp.substr(0, warp.find('\n')));
+  EXPECT_EQ(header["grid"], json::array({16, 9}));
+
+  const auto fine = retarget("-i " + in + " --aspect 4:3 --method floating --grid 100x50 -o " + dir + "/fine.nut");
+  EXPECT_EQ(fine.exit_code, 1);
+  EXPECT_EQ(fine.stderr_text,
+            "stereoretarget: error: a grid of 100x50 cells is too fine for an eye of 320x180 (cells of at least 4 "
+            "pixels; see --grid)\n");
+  EXPECT_FALSE(test::file_exists(dir + "/fine.nut"));
+}
+
 TEST(Cli, MalformedProtectIsABadCommandLine) {
   const auto r = retarget("-i x.mkv --aspect 4:3 --protect 3-1:0,0,10,10 -o y.mkv");
   EXPECT_EQ(r.exit_code, 2);

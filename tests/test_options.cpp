@@ -31,6 +31,20 @@ TEST(Options, FullCommandLine) {
   EXPECT_TRUE(cl.quiet);
 }
 
+TEST(Options, MeshAndWindow) {
+  CommandLine cl;
+  ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3"}, &cl).is_ok());
+  EXPECT_EQ(cl.grid_cols, 0);  // the default grid
+  EXPECT_EQ(cl.window, 30);
+  EXPECT_EQ(cl.stride, 8);
+  ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3", "--grid", "16x9", "--window", "12", "--stride", "12"}, &cl)
+                  .is_ok());
+  EXPECT_EQ(cl.grid_cols, 16);
+  EXPECT_EQ(cl.grid_rows, 9);
+  EXPECT_EQ(cl.window, 12);
+  EXPECT_EQ(cl.stride, 12);
+}
+
 TEST(Options, AspectForms) {
   int w = 0, h = 0;
   ASSERT_TRUE(parse_aspect("16:9", &w, &h));
@@ -76,6 +90,14 @@ TEST(Options, Errors) {
       {{"-i", "a", "-o", "b", "--aspect"}, "needs a value"},
       {{"-i", "a", "-i", "b", "-i", "c", "-o", "d", "--aspect", "4:3"}, "at most two"},
       {{"-i", "a", "-i", "b", "--in-layout", "sbs", "-o", "d", "--aspect", "4:3"}, "two inputs"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--grid", "3x18"}, "--grid needs COLSxROWS, each from 4 to 256"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--grid", "32x300"}, "--grid needs"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--grid", "32"}, "--grid needs"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--window", "1"}, "--window needs a whole number of frames from 2"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--window", "121"}, "--window needs"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--stride", "0"}, "--stride needs"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--stride", "31"}, "--stride 31 is longer than the window of 30"},
+      {{"-i", "a", "-o", "b", "--aspect", "4:3", "--window", "12", "--stride", "13"}, "--stride 13 is longer"},
   };
   for (const Case& c : cases) {
     const Status s = parse(c.args, &cl);
