@@ -7,7 +7,8 @@
 //   byte 1  out layout  same sbs sbs-half tab tab-half left right anaglyph anaglyph-dubois (mod 9)
 //   byte 2  target      --aspect 4:3 16:9 21:9 1:1 9:16 2.39:1, --size 64x48 48x64 (mod 8)
 //   byte 3  in layout   auto sbs sbs-half tab tab-half mono (mod 8; 6, 7 are auto)
-//   byte 4  bit 0: output .nut (else .y4m); bit 1: --threads 2
+//   byte 4  bit 0: output .nut (else .y4m); bit 1: --threads 2; bit 2: the warps
+//           run on an 8x4 grid (--grid 8x4), so they may take longer clips
 //   byte 5-6            fuzz_pipeline_allocfail: which allocation fails (little endian, 0 = none)
 //   byte 7  bit 0       fuzz_pipeline_allocfail: every allocation after it fails too
 // The clip goes to a memfd read through /proc/self/fd/N; the output to
@@ -55,9 +56,11 @@ constexpr int kMaxSide = 256;
 constexpr int kMaxVideoPackets = 8;
 // The warps solve a grid of 576 cells per frame whatever the frame size
 // (default_grid); under the sanitizers that is seconds per frame, so their
-// clips are shorter. (A --grid option would let the target shrink the grid
-// instead: docs/FUZZING.md.)
+// clips are shorter, unless the header asks for the 8x4 grid (32 cells).
+// Either way they run with --window 6 --stride 3, so that a clip of a few
+// frames still slides the window (warm starts, emitted-frame ties).
 constexpr int kMaxWarpVideoPackets = 3;
+constexpr int kMaxSmallGridWarpVideoPackets = 8;
 // Packets of all streams the pre-probe reads before it gives up (audio-heavy
 // clips): bounds the probe's own work.
 constexpr int kMaxProbePackets = 256;
@@ -142,7 +145,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
   if (!clip.ok()) __builtin_trap();  // the machine, not the input: stop loudly
   const std::string method = kMethods[h[0] % 16];
   const bool warp = method == "floating" || method == "fixed";
-  if (!within_caps(clip.path(), warp ? kMaxWarpVideoPackets : kMaxVideoPackets)) return -1;
+  const bool small_grid = warp && (h[4] & 4);
+  const int max_packets = !warp ? kMaxVideoPackets : small_grid ? kMaxSmallGridWarpVideoPackets : kMaxWarpVideoPackets;
+  if (!within_caps(clip.path(), max_packets)) return -1;
 
   const bool nut = h[4] & 1;
   // SR_FUZZ_SCRATCH: a directory of the caller's (tools/fuzz.sh removes it),
@@ -160,6 +165,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, std::size_t size) {
                                    "--threads", threads2 ? "2" : "1", "--quiet", "-o", output.c_str()};
   const std::string input = clip.path();
   argv[2] = input.c_str();
+  if (warp) argv.insert(argv.end(), {"--window", "6", "--stride", "3"});
+  if (small_grid) argv.insert(argv.end(), {"--grid", "8x4"});
   sr::CommandLine command_line;
   const sr::Status parsed = sr::parse_command_line(static_cast<int>(argv.size()), argv.data(), &command_line);
   if (!parsed.is_ok()) __builtin_trap();  // every header maps to a valid command line
