@@ -64,6 +64,9 @@ struct VideoReader::Impl {
   bool flushing = false;        // null packet sent to the decoder
   bool video_done = false;      // decoder returned EOF
   int64_t last_pts = AV_NOPTS_VALUE;
+  bool report_size_changes = false;
+  bool frame_held = false;  // `frame` holds a decoded frame of pending_size, not yet handed out
+  Size pending_size;
   int64_t frame_duration = 1;   // one frame in time_base
 
   ~Impl() { release(); }
@@ -301,6 +304,14 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
     return invalid_argument("read_video: the image is " + std::to_string(out.width()) + "x" +
                             std::to_string(out.height()) + ", the stream " + std::to_string(m.info.size.width) +
                             "x" + std::to_string(m.info.size.height));
+  if (m.frame_held) {
+    if (m.report_size_changes && !(m.pending_size == m.info.size)) return Status(StatusCode::kReconfigure, "frame size changed");
+    m.frame_held = false;
+    Status s = m.convert(out);
+    if (s.is_ok()) m.stamp(pts);
+    av_frame_unref(m.frame);
+    return s;
+  }
   int flush_errors = 0;
   for (;;) {
     if (m.video_done) {
@@ -312,6 +323,12 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
     int ret = avcodec_receive_frame(m.dec, m.frame);
     if (ret >= 0) {
       ++m.frames_decoded;
+      if (m.report_size_changes && m.frame->width > 0 && m.frame->height > 0 &&
+          (m.frame->width != m.info.size.width || m.frame->height != m.info.size.height)) {
+        m.frame_held = true;
+        m.pending_size = {m.frame->width, m.frame->height};
+        return Status(StatusCode::kReconfigure, "frame size changed");
+      }
       Status s = m.convert(out);
       if (s.is_ok()) m.stamp(pts);
       av_frame_unref(m.frame);
@@ -405,6 +422,14 @@ Status VideoReader::drain_audio() {
 
 int64_t VideoReader::dropped_audio_packets() const { return impl_->dropped_audio; }
 int64_t VideoReader::restamped_audio() const { return impl_->restamped_audio; }
+
+void VideoReader::report_size_changes(bool on) { impl_->report_size_changes = on; }
+Size VideoReader::pending_size() const { return impl_->pending_size; }
+void VideoReader::accept_new_size() {
+  Impl& m = *impl_;
+  if (m.frame_held) m.info.size = m.pending_size;
+}
+void VideoReader::fit_new_size() { impl_->report_size_changes = false; }
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }

@@ -39,6 +39,18 @@ class VideoReader {
   // Audio packets met while demuxing are kept in a fixed ring (see below).
   Status read_video(Image420& out, int64_t* pts);
 
+  // Frame size changes. By default a frame of another size than the first is
+  // fitted into info().size (refitted_frames). With report_size_changes(true)
+  // read_video() returns kReconfigure instead and holds that frame: the
+  // caller reopens what depends on the size, then calls accept_new_size()
+  // (info().size becomes pending_size(), the held frame comes next at it) or,
+  // if its reopen failed, fit_new_size() (the held frame and every later one
+  // are fitted into info().size, as by default).
+  void report_size_changes(bool on);
+  Size pending_size() const;
+  void accept_new_size();
+  void fit_new_size();
+
   // Audio stream copy: the codec parameters and time base of the first audio
   // stream (nullptr if none), and its packets in demux order.
   const AVCodecParameters* audio_parameters() const;

@@ -179,6 +179,25 @@ bool DecodeStage::audio_complete() {
   return audio_done_ && audio_count_ == 0;
 }
 
+Status DecodeStage::resume() {
+  if (end_status_.code() != StatusCode::kReconfigure)
+    return internal_error("decode: resume() without a pending size change");
+  // The thread ended on the status (thread_main returns after any non-ok
+  // one) and the consumer saw it only once the ring was empty, so nothing is
+  // filled or held here.
+  if (thread_.joinable()) thread_.join();
+  const Size size = readers_[0].info().size;
+  for (Frame& f : ring_)
+    for (int i = 0; i < count_; ++i)
+      if (f.image[i].width() != size.width || f.image[i].height() != size.height)
+        f.image[i].allocate(size.width, size.height);
+  head_ = filled_ = 0;
+  holding_ = done_ = audio_done_ = stopping_ = false;
+  end_status_ = Status::ok();
+  if (threaded_) thread_ = std::thread(&DecodeStage::thread_main, this);
+  return Status::ok();
+}
+
 void DecodeStage::stop() {
   if (thread_.joinable()) {
     {

@@ -49,6 +49,11 @@ class DecodeStage {
   // After next() said kEof: true once every audio packet of the input has
   // been queued (the caller keeps taking them with next_audio_packet).
   bool audio_complete();
+  // After next() returned kReconfigure (the stream changed size, and the
+  // reader has accepted or refused the new size): resizes the frame ring to
+  // readers[0].info().size when that changed (this allocates) and decodes on.
+  // Audio packets queued so far stay queued.
+  Status resume();
   // Ends the thread (if any); idempotent.
   void stop();
   // Bytes of the decoded-frame ring.
@@ -56,6 +61,10 @@ class DecodeStage {
     std::size_t bytes = 0;
     for (const Frame& f : ring_) bytes += f.image[0].storage_bytes() + f.image[1].storage_bytes();
     return bytes;
+  }
+  // What pool_bytes() becomes when resume() resizes the ring to `size`.
+  std::size_t pool_bytes_for(Size size) const {
+    return ring_.size() * static_cast<std::size_t>(count_) * Image420::storage_bytes_for(size.width, size.height);
   }
   // Warnings the decoder had (the right input ended first).
   bool right_ended_first() const { return right_ended_first_; }

@@ -134,8 +134,11 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   } else {
     warn("'" + cl.inputs[0] + "' does not say how its eyes are packed; treating it as mono (use --in-layout)");
   }
-  EyeGeometry source_eye;
+  EyeGeometry source_eye;  // follows a mid-stream size change (reopen_for_new_size)
   SR_RETURN_IF_ERROR(eye_geometry(layout, info.size, &source_eye));
+  // A single input reports a size change so that it can be reopened for.
+  if (!two_files) readers[0].report_size_changes(true);
+  const Size first_input_size = info.size;
 
   // --- target and method
   Size target = cl.size;
@@ -279,7 +282,13 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         SR_RETURN_IF_ERROR(sink->set_frame_size(geometry.packed, packed_display_size(geometry)));
         shown_frame = geometry.packed;
       }
-      SR_RETURN_IF_ERROR(sink->write_video(*frame, retargeter.pulled_source(), pts));
+      // After a size change the source no longer has the size the sink's
+      // "original" view was opened with: that view goes (display only).
+      const Image420* original = retargeter.pulled_source();
+      if (original && (original->width() != sink_settings.original_size.width ||
+                       original->height() != sink_settings.original_size.height))
+        original = nullptr;
+      SR_RETURN_IF_ERROR(sink->write_video(*frame, original, pts));
       if (exporter.is_open()) {
         platform::ProjectScope scope;
         const WarpMesh* meshes[2] = {&retargeter.mesh(0), &retargeter.mesh(geometry.eyes - 1)};
@@ -293,6 +302,47 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       ++frames_out;
       progress.update(frames_out, platform::monotonic_seconds() - start, false);
     }
+  };
+
+  // The stream changed frame size (readers[0] reports it; two eye files are
+  // fitted instead). What was held goes out under the old size; then the
+  // retargeter and the decode ring are reopened for the new one, and the
+  // output keeps its size and target. When the reopen cannot be done (the
+  // new size is not a valid frame of the layout, the pools would exceed
+  // --max-memory, --export-warp describes one source size), the old state
+  // stays and this and every later frame is fitted into the old size.
+  int64_t reopened = 0, refused_reopens = 0;
+  std::string refused_why;
+  auto reopen_for_new_size = [&]() -> Status {
+    const Size new_size = readers[0].pending_size();
+    SR_RETURN_IF_ERROR(retargeter.flush());
+    SR_RETURN_IF_ERROR(drain_output());
+    EyeGeometry eye;
+    Status s = exporter.is_open() ? unsupported("--export-warp describes one source size")
+                                  : eye_geometry(layout, new_size, &eye);
+    if (s.is_ok() && cl.max_memory_mib > 0) {
+      const double mib =
+          static_cast<double>(decode.pool_bytes_for(new_size) + retargeter.pool_bytes_for_source(eye.stored)) /
+          (1024.0 * 1024.0);
+      if (mib > cl.max_memory_mib) {
+        char text[160];
+        std::snprintf(text, sizeof(text), "the frame pools would need %.1f MiB, over --max-memory %d MiB", mib,
+                      cl.max_memory_mib);
+        s = Status(StatusCode::kNoMemory, text);
+      }
+    }
+    if (s.is_ok()) s = retargeter.change_source(eye);
+    if (s.is_ok()) {
+      readers[0].accept_new_size();
+      source_eye = eye;
+      ++reopened;
+    } else {
+      readers[0].fit_new_size();
+      retargeter.reset();  // flushed: take input again, under the old size
+      ++refused_reopens;
+      if (refused_why.empty()) refused_why = s.message();
+    }
+    return decode.resume();
   };
 
   // Why the input loop ended before the input did: a signal, the user's quit
@@ -330,6 +380,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       decode.release();
     }
     clock.decode += platform::monotonic_seconds() - t0;
+    if (s.code() == StatusCode::kReconfigure) {
+      SR_RETURN_IF_ERROR(reopen_for_new_size());
+      continue;
+    }
     if (s.is_again()) continue;  // a stop request while waiting for the decoder
     if (s.is_eof()) {
       input_done = true;
@@ -398,9 +452,12 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   }
   if (decode_errors > 0)
     warn(std::to_string(decode_errors) + " packets or frames failed to decode and were skipped (timestamps kept)");
+  if (reopened > 0)
+    warn("the frame size changed " + std::to_string(reopened) + " time(s) mid-stream; reopened for each");
   if (refitted_frames > 0)
     warn(std::to_string(refitted_frames) + " frames changed size mid-stream and were fitted into " +
-         size_text(info.size));
+         size_text(info.size) +
+         (refused_why.empty() ? std::string() : " (no reopen: " + refused_why + ")"));
   if (readers[0].dropped_audio_packets() > 0)
     warn(std::to_string(readers[0].dropped_audio_packets()) + " audio packets were dropped");
   if (readers[0].restamped_audio() > 0)
@@ -424,12 +481,13 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     stats["pool_mib"] = pool_mib;
     stats["method"] = cl.method;
     stats["latency_frames"] = retargeter.latency_frames();
-    stats["input"] = {{"size", {info.size.width, info.size.height}},
+    stats["input"] = {{"size", {first_input_size.width, first_input_size.height}},
                       {"eye_size", {source_eye.display.width, source_eye.display.height}},
                       {"layout", two_files ? "two-files" : stereo_layout_name(layout)},
                       {"fps", info.frame_rate.to_double()},
                       {"decode_errors", decode_errors},
                       {"refitted_frames", refitted_frames},
+                      {"reopened", reopened},
                       {"restamped_audio", readers[0].restamped_audio()},
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},

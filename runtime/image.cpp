@@ -5,6 +5,13 @@
 
 namespace sr {
 
+std::size_t Image420::storage_bytes_for(int width, int height) {
+  std::size_t total = 0;
+  for (int p = 0; p < kPlanes; ++p)
+    total += static_cast<std::size_t>((plane_width(width, p) + kAlign - 1) / kAlign * kAlign) * plane_height(height, p);
+  return total + kAlign;
+}
+
 void Image420::allocate(int width, int height) {
   if (width != width_ || height != height_ || storage_.empty()) {
     width_ = width;

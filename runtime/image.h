@@ -51,6 +51,8 @@ class Image420 {
   bool same_pixels(const Image420& other) const;
   // Bytes held by the storage (for memory accounting at open).
   std::size_t storage_bytes() const { return storage_.size(); }
+  // What storage_bytes() would be after allocate(width, height).
+  static std::size_t storage_bytes_for(int width, int height);
 
  private:
   int width_ = 0, height_ = 0;

@@ -119,6 +119,26 @@ Status Retargeter::open(const RetargetSettings& settings) {
   return Status::ok();
 }
 
+Status Retargeter::change_source(const EyeGeometry& source_eye) {
+  if (ring_count_ > 0) return internal_error("change_source: frames are still held (flush and drain first)");
+  const RetargetSettings old_settings = settings_;
+  const RetargetStats stats = stats_;
+  RetargetSettings next = settings_;
+  next.source_eye = source_eye;
+  // The target stays (settings_ holds the one in force; a display resize
+  // asked for but not yet applied still applies).
+  if (change_pending_) next.target_eye_display = pending_target_;
+  const int64_t frame_index = frame_index_;
+  Status s = open(next);
+  if (!s.is_ok()) {
+    const Status back = open(old_settings);
+    if (!back.is_ok()) return back;
+  }
+  stats_ = stats;
+  frame_index_ = frame_index;  // frames keep counting from the stream's start
+  return s;
+}
+
 GridSpec Retargeter::grid_spec() const {
   int cols = settings_.grid_cols, rows = settings_.grid_rows;
   if (cols <= 0 || rows <= 0) default_grid(settings_.source_eye.display, &cols, &rows);
@@ -169,6 +189,13 @@ std::size_t Retargeter::pool_bytes() const {
     for (const Image420& eye : slot.eye) bytes += eye.storage_bytes();
   for (const Image420& eye : out_eye_) bytes += eye.storage_bytes();
   return bytes;
+}
+
+std::size_t Retargeter::pool_bytes_for_source(Size stored) const {
+  std::size_t bytes = packed_.storage_bytes();
+  for (const Image420& eye : out_eye_) bytes += eye.storage_bytes();
+  return bytes + ring_.size() * static_cast<std::size_t>(settings_.eyes) *
+                     Image420::storage_bytes_for(stored.width, stored.height);
 }
 
 void Retargeter::reset() {

@@ -148,6 +148,13 @@ class Retargeter {
   // reached the output: ask again later.
   Status change_target(Size target_eye_display);
 
+  // The source changed size mid-stream: reopens everything sized from the
+  // source (the frame ring, analysis, solver, renderers) for `source_eye`,
+  // keeping the target, the output geometry and the stats. Only with nothing
+  // held: flush() and drain first. On failure the old source size is opened
+  // again (its state was empty anyway) and the error returned.
+  Status change_source(const EyeGeometry& source_eye);
+
   // No more input: solves what is held; pull() drains it, then says kEof.
   Status flush();
   // Forgets held frames (a seek); keeps every allocation; the next frame
@@ -157,6 +164,8 @@ class Retargeter {
   // Bytes of the picture pools allocated at open (frames, output eyes,
   // packed output); the analysis and solver state is not counted here.
   std::size_t pool_bytes() const;
+  // What pool_bytes() would be after change_source() to eyes of `stored` size.
+  std::size_t pool_bytes_for_source(Size stored) const;
 
  private:
   struct Slot {

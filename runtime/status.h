@@ -16,6 +16,7 @@ enum class StatusCode {
   kNoMemory,         // a pool is full or a size exceeds a limit
   kInternal,         // a bug or a library failure
   kCancelled,        // stopped on request: a signal, the user's quit
+  kReconfigure,      // the stream changed shape: reopen what depends on it, then go on
 };
 
 class Status {

@@ -145,8 +145,11 @@ TEST(Faults, SignalDeliveredTwiceIsStillACleanStop) {
   const std::string dir = test::scratch_dir();
   const std::string in = test::make_sample(dir, "--size 320x180 --frames 300 --fps 30 --layout sbs --audio --pan 1");
   const std::string out = dir + "/out.mkv";
-  const auto r = run(bin("stereoretarget") + " --quiet -i " + in + " --aspect 4:3 --method floating -o " + out +
-                     " & p=$!; sleep 1.5; kill -INT $p; kill -INT $p; wait $p");
+  // A 6-frame window: frames are out within a fraction of a second even on a
+  // loaded machine (with the default 30 the first needs 30 frames analysed
+  // and a solve, which took over 1.5 s under load), and 5 are still held.
+  const auto r = run(bin("stereoretarget") + " --quiet -i " + in + " --aspect 4:3 --method floating --window 6 "
+                     "--stride 3 -o " + out + " & p=$!; sleep 2; kill -INT $p; kill -INT $p; wait $p");
   EXPECT_EQ(r.exit_code, 130) << r.stderr_text;
   expect_one_error_line(r.stderr_text, "interrupted by SIGINT");
   const int64_t frames = frames_claimed(r.stderr_text);
@@ -202,6 +205,81 @@ TEST(Faults, WindowsThatDoNotConvergeFallBackToLinear) {
   // Same hashes line for line, after the header (which names the method).
   auto body = [](const std::string& text) { return text.substr(text.find("\n0,")); };
   EXPECT_EQ(body(test::read_file(dir + "/floating.framecrc")), body(test::read_file(dir + "/linear.framecrc")));
+}
+
+// A stream whose frame size changes (two MPEG-2 TS joined: 2x320x180 sbs,
+// then 2x400x180): the retargeter and the decode ring are reopened for the
+// new size, the output keeps its size, every frame is retargeted at its own
+// shape (no bars), and --threads 1 and 2 give the same bits. When the reopen
+// is refused (the new pools would exceed --max-memory) the old state stays
+// and the new frames are fitted into the old size, with bars.
+TEST(Faults, FrameSizeChangeReopensTheStages) {
+  const std::string dir = test::scratch_dir();
+  const auto made = run("cd " + dir +
+                        " && ffmpeg -v error -y -f lavfi -i testsrc2=size=640x180:rate=25 -frames:v 20 -c:v mpeg2video "
+                        "-q:v 2 a.ts && ffmpeg -v error -y -f lavfi -i testsrc2=size=800x180:rate=25 -frames:v 20 "
+                        "-c:v mpeg2video -q:v 2 b.ts && ffmpeg -v error -y -f lavfi -i "
+                        "testsrc2=size=2400x1080:rate=25 -frames:v 5 -c:v mpeg2video -q:v 2 c.ts && cat a.ts b.ts > "
+                        "ab.ts && cat a.ts c.ts > ac.ts");
+  ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
+  // Rows of the output frame `n` (gray, 480 wide) as text of 0/1: 1 where a
+  // row is black bar (every pixel at Y 16 +- 2).
+  auto bar_rows = [&](const std::string& file, int n) {
+    const auto r = run("ffmpeg -v error -i " + file + " -vf \"select='eq(n," + std::to_string(n) +
+                       ")',format=gray\" -frames:v 1 -f rawvideo - | od -An -v -tu1 -w480 | "
+                       "awk '{bar=1; for (i=1;i<=NF;i++) if ($i>18) bar=0; printf \"%d\", bar}'");
+    return r.stdout_text;
+  };
+  // Pixels brighter than a bar in the 8 leftmost columns of frame `n`.
+  auto lit_left_pixels = [&](const std::string& file, int64_t n) {
+    const auto r = run("ffmpeg -v error -i " + file + " -vf \"select='eq(n," + std::to_string(n) +
+                       ")',format=gray,crop=8:180:0:0\" -frames:v 1 -f rawvideo - | od -An -v -tu1 | "
+                       "tr -s ' ' '\\n' | awk 'NF && $1>18' | wc -l");
+    return std::stoi(r.stdout_text);
+  };
+  std::string hashes[2];
+  for (int threads : {1, 2}) {
+    const std::string out = dir + "/out" + std::to_string(threads) + ".mkv";
+    const auto r = retarget("", "-i " + dir + "/ab.ts --in-layout sbs --aspect 4:3 --method floating --threads " +
+                                    std::to_string(threads) + " -o " + out + " --stats-json " + dir + "/s.json");
+    ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+    EXPECT_EQ(r.stderr_text, "stereoretarget: warning: the frame size changed 1 time(s) mid-stream; reopened for each\n");
+    const json stats = read_json(dir + "/s.json");
+    EXPECT_EQ(stats["input"]["reopened"], 1);
+    EXPECT_EQ(stats["input"]["refitted_frames"], 0);
+    EXPECT_EQ(stats["input"]["size"], json::array({640, 180}));
+    EXPECT_EQ(stats["input"]["eye_size"], json::array({400, 180}));
+    EXPECT_EQ(stats["solver"]["fallback_windows"], 0);
+    const int64_t frames = test::probe_video_frames(out);
+    EXPECT_GE(frames, 39);  // MPEG-2 in TS may lose the frame at the join
+    EXPECT_EQ(stats["frames"], frames);
+    const std::string sizes = run("ffprobe -v error -show_entries frame=width,height -of csv=p=0 " + out +
+                                  " | grep -o '^[0-9]*,[0-9]*' | sort -u").stdout_text;
+    EXPECT_EQ(sizes, "480,180\n");
+    EXPECT_EQ(bar_rows(out, static_cast<int>(frames) - 1), std::string(180, '0'));
+    EXPECT_GT(lit_left_pixels(out, frames - 1), 1000);  // of 1440: the picture reaches the left edge
+    hashes[threads - 1] = run("ffmpeg -v error -i " + out + " -f framemd5 - | grep -v '^#'").stdout_text;
+  }
+  EXPECT_FALSE(hashes[0].empty());
+  EXPECT_EQ(hashes[0], hashes[1]);
+
+  // 2x1200x1080 needs ~190 MiB of frame pools: refused under --max-memory 32.
+  const std::string out = dir + "/fitted.mkv";
+  const auto r = run(bin("stereoretarget") + " -i " + dir + "/ac.ts --in-layout sbs --aspect 4:3 --method floating " +
+                     "--max-memory 32 -o " + out + " --stats-json " + dir + "/s.json");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  EXPECT_NE(r.stderr_text.find("frames changed size mid-stream and were fitted into 640x180 (no reopen: the frame "
+                               "pools would need "),
+            std::string::npos)
+      << r.stderr_text;
+  const json stats = read_json(dir + "/s.json");
+  EXPECT_EQ(stats["input"]["reopened"], 0);
+  EXPECT_EQ(stats["input"]["refitted_frames"], 5);
+  const int64_t frames = test::probe_video_frames(out);
+  // 1200x1080 per eye is 10:9, narrower than 16:9: fitted with bars left and
+  // right, so no row is all bar but the columns at the sides are.
+  EXPECT_EQ(bar_rows(out, static_cast<int>(frames) - 1), std::string(180, '0'));
+  EXPECT_EQ(lit_left_pixels(out, frames - 1), 0);
 }
 
 // A full disk (RLIMIT_FSIZE, with SIGXFSZ ignored by the program): the

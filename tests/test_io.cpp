@@ -433,17 +433,23 @@ TEST(VideoIo, OddSizeWithX264Fails) {
   EXPECT_FALSE(test::file_exists(path + ".partial"));
 }
 
-// Every pool is sized from the first frame: a later frame of another size is
-// fitted into that size with its shape kept and black bars.
-TEST(VideoIo, FrameSizeChangeIsFittedIntoTheFirstSize) {
+// Two MPEG-2 TS of blue, 5 frames each, joined: 64x48 then 96x64.
+std::string make_size_change_clip() {
   const std::string dir = test::scratch_dir();
   for (const char* size : {"64x48", "96x64"}) {
     const test::CommandResult cmd = test::run("ffmpeg -v error -y -f lavfi -i color=c=blue:size=" + std::string(size) +
                                               ":rate=25 -frames:v 5 -c:v mpeg2video -q:v 2 " + dir + "/" + size + ".ts");
-    ASSERT_EQ(cmd.exit_code, 0) << cmd.stderr_text;
+    EXPECT_EQ(cmd.exit_code, 0) << cmd.stderr_text;
   }
   const std::string path = dir + "/both.ts";
   std::ofstream(path, std::ios::binary) << test::read_file(dir + "/64x48.ts") << test::read_file(dir + "/96x64.ts");
+  return path;
+}
+
+// Every pool is sized from the first frame: a later frame of another size is
+// fitted into that size with its shape kept and black bars.
+TEST(VideoIo, FrameSizeChangeIsFittedIntoTheFirstSize) {
+  const std::string path = make_size_change_clip();
   VideoReader r;
   ASSERT_TRUE(r.open(path).is_ok());
   ASSERT_EQ(r.info().size, (Size{64, 48}));
@@ -471,6 +477,57 @@ TEST(VideoIo, FrameSizeChangeIsFittedIntoTheFirstSize) {
   EXPECT_GE(first_size, 4);
   EXPECT_EQ(r.refitted_frames(), 5);
   EXPECT_EQ(frames, first_size + 5);
+}
+
+// Asked to, the reader reports the size change instead (kReconfigure) and
+// holds the frame: accepted, it comes next at its own size; refused, it and
+// the rest are fitted as above.
+TEST(VideoIo, FrameSizeChangeIsReportedWhenAsked) {
+  const std::string path = make_size_change_clip();
+  for (const bool accept : {true, false}) {
+    VideoReader r;
+    ASSERT_TRUE(r.open(path).is_ok());
+    r.report_size_changes(true);
+    Image420 img;
+    img.allocate(64, 48);
+    int64_t pts = 0, last_pts = -1;
+    Status st;
+    int first = 0, second = 0, reports = 0;
+    for (;;) {
+      st = r.read_video(img, &pts);
+      if (st.code() == StatusCode::kReconfigure) {
+        ++reports;
+        ASSERT_EQ(r.pending_size(), (Size{96, 64}));
+        // Not resolved yet: it says so again, and hands out nothing.
+        ASSERT_EQ(r.read_video(img, &pts).code(), StatusCode::kReconfigure);
+        if (accept) {
+          r.accept_new_size();
+          EXPECT_EQ(r.info().size, (Size{96, 64}));
+          img.allocate(96, 64);
+        } else {
+          r.fit_new_size();
+          EXPECT_EQ(r.info().size, (Size{64, 48}));
+        }
+        continue;
+      }
+      if (!st.is_ok()) break;
+      EXPECT_GT(pts, last_pts);
+      last_pts = pts;
+      EXPECT_NEAR(img.row(0, img.height() / 2)[img.width() / 2], 41, 3);
+      if (reports == 0) {
+        ++first;
+      } else {
+        ++second;
+        // Refused: bars above and below (3:2 into 4:3); accepted: none.
+        EXPECT_NEAR(img.row(0, 0)[32], accept ? 41 : 16, accept ? 3 : 0) << "accept " << accept;
+      }
+    }
+    EXPECT_TRUE(st.is_eof()) << st.message();
+    EXPECT_EQ(reports, 1);
+    EXPECT_GE(first, 4);
+    EXPECT_EQ(second, 5);
+    EXPECT_EQ(r.refitted_frames(), accept ? 0 : 5);
+  }
 }
 
 // A stream whose pixel format changes (H.264 Annex B, 4:2:0 then 4:4:4, a
