@@ -26,6 +26,8 @@ struct Decoded {
   Status end;
 };
 
+int run_shell(const std::string& command) { return test::run(command).exit_code; }
+
 uint32_t checksum(const Image420& image) {
   uint32_t sum = 0;
   for (int p = 0; p < Image420::kPlanes; ++p)
@@ -82,6 +84,67 @@ TEST(DecodeStage, ThreadedAndInlineHandOutTheSameFramesAndAudio) {
     EXPECT_EQ(threaded.audio_pts, inline_run.audio_pts);
     EXPECT_TRUE(threaded.end.is_eof()) << threaded.end.message();
   }
+}
+
+// A size change mid-stream: the stage hands out every frame of the old size,
+// then says kReconfigure; after the reader accepts the new size, resume()
+// resizes the ring and the rest comes at the new size. Threaded and inline
+// give the same frames; audio queued before the change is not lost.
+TEST(DecodeStage, ResumesAfterASizeChange) {
+  const std::string dir = test::scratch_dir();
+  const auto made = run_shell("cd " + dir +
+                              " && ffmpeg -v error -y -f lavfi -i testsrc2=size=64x48:rate=25 -f lavfi -i "
+                              "sine=frequency=440:sample_rate=48000 -frames:v 6 -c:v mpeg2video -q:v 2 -c:a mp2 "
+                              "-shortest a.ts && ffmpeg -v error -y -f lavfi -i testsrc2=size=96x64:rate=25 -frames:v 6 "
+                              "-c:v mpeg2video -q:v 2 b.ts && cat a.ts b.ts > ab.ts");
+  ASSERT_EQ(made, 0);
+  std::vector<uint32_t> sums[2];
+  int audio[2] = {0, 0};
+  for (int threaded = 0; threaded < 2; ++threaded) {
+    VideoReader reader;
+    ASSERT_TRUE(reader.open(dir + "/ab.ts").is_ok());
+    reader.report_size_changes(true);
+    DecodeStage stage;
+    ASSERT_TRUE(stage.open(&reader, 1, threaded == 1, 2).is_ok());
+    EXPECT_EQ(stage.resume().code(), StatusCode::kInternal);  // nothing to resume from
+    AVPacket* packet = av_packet_alloc();
+    int reconfigures = 0;
+    for (;;) {
+      const DecodeStage::Frame* frame = nullptr;
+      const Status s = stage.next(&frame);
+      if (s.code() == StatusCode::kReconfigure) {
+        ++reconfigures;
+        EXPECT_EQ(reader.pending_size(), (Size{96, 64}));
+        reader.accept_new_size();
+        ASSERT_TRUE(stage.resume().is_ok());
+        continue;
+      }
+      if (!s.is_ok()) {
+        EXPECT_TRUE(s.is_eof()) << s.message();
+        break;
+      }
+      EXPECT_EQ(frame->image[0].width(), reconfigures == 0 ? 64 : 96);
+      sums[threaded].push_back(checksum(frame->image[0]));
+      stage.release();
+      while (stage.next_audio_packet(packet).is_ok()) {
+        ++audio[threaded];
+        av_packet_unref(packet);
+      }
+    }
+    while (!stage.audio_complete()) {
+      while (stage.next_audio_packet(packet).is_ok()) {
+        ++audio[threaded];
+        av_packet_unref(packet);
+      }
+    }
+    stage.stop();
+    av_packet_free(&packet);
+    EXPECT_EQ(reconfigures, 1);
+    EXPECT_GE(sums[threaded].size(), 11u);  // MPEG-2 in TS may lose the frame at the join
+  }
+  EXPECT_EQ(sums[0], sums[1]);
+  EXPECT_GT(audio[0], 0);
+  EXPECT_EQ(audio[0], audio[1]);
 }
 
 // A consumer that takes nothing: the decoder fills the ring and waits (it
