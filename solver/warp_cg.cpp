@@ -1,7 +1,9 @@
 // The conjugate gradient of the warp solver and its preconditioners.
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
+#include "solver/solver_clones.h"
 #include "solver/warp_solver.h"
 
 namespace sr {
@@ -31,6 +33,58 @@ double wnorm2(const double* a, const double* w, int n) {
     s3 += a[i + 3] * a[i + 3] * w[i + 3];
   }
   for (; i < n; ++i) s0 += a[i] * a[i] * w[i];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// z += fr * cv[agg[v]] over one frame block (the coarse correction).
+SR_SOLVER_CLONES void prolong_block(double* __restrict z, const double* __restrict fr, const double* __restrict cv,
+                                    const int* __restrict agg, int nv) {
+  for (int v = 0; v < nv; ++v) z[v] += fr[v] * cv[agg[v]];
+}
+
+// q *= fr and the dot product p'q, in the lanes of dot_n (same bits as
+// masking first and calling dot_n).
+SR_SOLVER_CLONES double mask_dot(double* __restrict q, const double* __restrict fr, const double* __restrict p,
+                                 int n) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    q[i] *= fr[i];
+    q[i + 1] *= fr[i + 1];
+    q[i + 2] *= fr[i + 2];
+    q[i + 3] *= fr[i + 3];
+    s0 += p[i] * q[i];
+    s1 += p[i + 1] * q[i + 1];
+    s2 += p[i + 2] * q[i + 2];
+    s3 += p[i + 3] * q[i + 3];
+  }
+  for (; i < n; ++i) {
+    q[i] *= fr[i];
+    s0 += p[i] * q[i];
+  }
+  return (s0 + s1) + (s2 + s3);
+}
+
+// u += a p, r -= a q, and ||r||^2 weighted by w in the lanes of wnorm2.
+SR_SOLVER_CLONES double update_wnorm2(double* __restrict u, double* __restrict r, const double* __restrict p,
+                                      const double* __restrict q, double a, const double* __restrict w, int n) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    for (int k = 0; k < 4; ++k) {
+      u[i + k] += a * p[i + k];
+      r[i + k] -= a * q[i + k];
+    }
+    s0 += r[i] * r[i] * w[i];
+    s1 += r[i + 1] * r[i + 1] * w[i + 1];
+    s2 += r[i + 2] * r[i + 2] * w[i + 2];
+    s3 += r[i + 3] * r[i + 3] * w[i + 3];
+  }
+  for (; i < n; ++i) {
+    u[i] += a * p[i];
+    r[i] -= a * q[i];
+    s0 += r[i] * r[i] * w[i];
+  }
   return (s0 + s1) + (s2 + s3);
 }
 
@@ -82,18 +136,14 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
   int it = 0;
   while (it < budget) {
     ++it;
-    apply_masked(p, q);
-    const double pq = dot_n(p, q, n);
+    apply_operator(p, q);
+    const double pq = mask_dot(q, fr, p, n);  // q = fr A p, pq = p'q
     if (!(pq > 0) || !std::isfinite(pq)) {
       *nan = !std::isfinite(pq);
       break;
     }
     const double a = rz / pq;
-    for (int i = 0; i < n; ++i) {
-      u[i] += a * p[i];
-      r[i] -= a * q[i];
-    }
-    res = std::sqrt(wnorm2(r, wd, n) / bn2);
+    res = std::sqrt(update_wnorm2(u, r, p, q, a, wd, n) / bn2);
     if (!std::isfinite(res)) {
       *nan = true;
       break;
@@ -133,15 +183,40 @@ void WarpSolver::apply_preconditioner(const double* r, double* z) {
       double* cv = coarse_v_.data();
       const double* fr = free_.data();
       time_line_apply(r, z);
-      apply_local(z, t);
+      local_residual(z, r, t);  // t = fr (r - A_s z)
       for (int i = 0; i < coarse_n_; ++i) cv[i] = 0;
-      for (int i = 0; i < length_; ++i)
-        if (node_agg_[i] >= 0) cv[node_agg_[i]] += fr[i] * (r[i] - t[i]);
+      // Restriction. A run of nodes in one aggregate (a row of it) is summed
+      // in a register: the same additions in the same order as adding into
+      // cv node by node, without the store-to-load chain.
+      {
+        const int* agg = node_agg_.data();
+        int cur = -1;
+        double acc = 0;
+        for (int i = 0; i < length_; ++i) {
+          const int a = agg[i];
+          if (a < 0) continue;
+          if (a != cur) {
+            if (cur >= 0) cv[cur] = acc;
+            cur = a;
+            acc = cv[a];
+          }
+          acc += t[i];
+        }
+        if (cur >= 0) cv[cur] = acc;
+      }
       coarse_solve(cv);
-      for (int i = 0; i < length_; ++i)
-        if (node_agg_[i] >= 0) z[i] += fr[i] * cv[node_agg_[i]];
-      apply_local(z, t);
-      for (int i = 0; i < length_; ++i) t[i] = fr[i] * (r[i] - t[i]);
+      // Prolongation, per frame block: the aggregate of vertex v is the same
+      // in every frame and eye (v_agg_), offset by the block's first aggregate.
+      const int per_frame = nac_ * nar_;
+      for (int f = 0; f < frames_; ++f) {
+        for (int e = 0; e < eyes_; ++e) {
+          const int n0 = x_index(f, e, 0);
+          prolong_block(z + n0, fr + n0, cv + f * per_frame, v_agg_.data(), nv_);
+        }
+        const int m0 = y_index(f, 0);
+        prolong_block(z + m0, fr + m0, cv + (window_ + f) * per_frame, v_agg_.data(), nv_);
+      }
+      local_residual(z, r, t);
       double* z2 = tl_z_.data();
       time_line_apply(t, z2);
       for (int i = 0; i < length_; ++i) z[i] += z2[i];
@@ -149,6 +224,51 @@ void WarpSolver::apply_preconditioner(const double* r, double* z) {
     }
   }
 }
+
+namespace {
+
+// Sum of a[k] * b[k] over k = k0..k1-1 in four interleaved partial sums (a
+// fixed order; one chain of dependent additions is latency-bound).
+inline double dot4(const double* a, const double* b, int k0, int k1) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int k = k0;
+  for (; k + 4 <= k1; k += 4) {
+    s0 += a[k] * b[k];
+    s1 += a[k + 1] * b[k + 1];
+    s2 += a[k + 2] * b[k + 2];
+    s3 += a[k + 3] * b[k + 3];
+  }
+  for (; k < k1; ++k) s0 += a[k] * b[k];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// Banded Cholesky in place: band[i*w1 + k] = L(i, i-k). Row i's entries
+// L(i, i-bw..i-1) are band[i*w1 + bw..1]: reversed, so the products below
+// read both rows from the same end.
+void band_cholesky(double* band, int n, int bw) {
+  const int w1 = bw + 1;
+  for (int j = 0; j < n; ++j) {
+    double* lj = band + static_cast<std::size_t>(j) * w1;
+    if (!(lj[0] > 0)) {  // an aggregate with no free unknown (or a frame past the window)
+      for (int k = 1; k < w1; ++k) lj[k] = 0;
+      lj[0] = 1;
+    }
+    const int lenj = std::min(j, bw);  // L(j, j-lenj) .. L(j, j-1) = lj[lenj] .. lj[1]
+    const double djj = lj[0] - dot4(lj + 1, lj + 1, 0, lenj);
+    const double ljj = std::sqrt(std::max(djj, 1e-300));
+    lj[0] = ljj;
+    const int i1 = std::min(n - 1, j + bw);
+    for (int i = j + 1; i <= i1; ++i) {
+      double* li = band + static_cast<std::size_t>(i) * w1;
+      // sum over k = max(0, i-bw) .. j-1 of L(i,k) L(j,k); L(i,k) = li[i-k],
+      // L(j,k) = lj[j-k]: with t = j - k = 1..j-max(0,i-bw), li[t + i - j].
+      const int len = j - std::max(0, i - bw);
+      li[i - j] = (li[i - j] - dot4(li + (i - j) + 1, lj + 1, 0, len)) / ljj;
+    }
+  }
+}
+
+}  // namespace
 
 // Galerkin coarse operator of the stencil part for piecewise-constant
 // aggregates over the free unknowns: the coupling of two aggregates is minus
@@ -191,44 +311,52 @@ void WarpSolver::coarse_setup() {
       if (f + 1 < frames_) couple(m, m + nv_, w_t_[m]);
     }
   }
-  // Banded Cholesky in place: band[i*w1 + k] = L(i, i-k).
-  for (int j = 0; j < coarse_n_; ++j) {
-    double* lj = band + static_cast<std::size_t>(j) * w1;
-    if (!(lj[0] > 0)) {  // an aggregate with no free unknown (or a frame past the window)
-      for (int k = 1; k < w1; ++k) lj[k] = 0;
-      lj[0] = 1;
+  band_cholesky(band, coarse_n_, bw);
+}
+
+namespace {
+
+// The banded triangular solves of the coarse level, L L' x = rhs with
+// band[i*w1 + k] = L(i, i-k). Forward: each row's dot product in four
+// interleaved partial sums (a fixed order; one chain of dependent additions
+// would be latency-bound). Backward by columns of L' (rows of L, contiguous
+// in the band): an axpy per unknown, no chain.
+SR_SOLVER_CLONES void band_forward(const double* __restrict band, double* __restrict x, int n, int bw) {
+  const int w1 = bw + 1;
+  for (int i = 0; i < n; ++i) {
+    const double* li = band + static_cast<std::size_t>(i) * w1;
+    const int len = std::min(i, bw);  // L(i, i-1) .. L(i, i-len)
+    const double* xi = x + i;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    int k = 1;
+    for (; k + 3 <= len; k += 4) {
+      s0 += li[k] * xi[-k];
+      s1 += li[k + 1] * xi[-k - 1];
+      s2 += li[k + 2] * xi[-k - 2];
+      s3 += li[k + 3] * xi[-k - 3];
     }
-    double djj = lj[0];
-    const int k0 = std::max(0, j - bw);
-    for (int k = k0; k < j; ++k) djj -= lj[j - k] * lj[j - k];
-    const double ljj = std::sqrt(std::max(djj, 1e-300));
-    lj[0] = ljj;
-    const int i1 = std::min(coarse_n_ - 1, j + bw);
-    for (int i = j + 1; i <= i1; ++i) {
-      double* li = band + static_cast<std::size_t>(i) * w1;
-      double sum = li[i - j];
-      const int kk0 = std::max(0, i - bw);
-      for (int k = kk0; k < j; ++k) sum -= li[i - k] * lj[j - k];
-      li[i - j] = sum / ljj;
-    }
+    for (; k <= len; ++k) s0 += li[k] * xi[-k];
+    x[i] = (x[i] - ((s0 + s1) + (s2 + s3))) / li[0];
   }
 }
 
-void WarpSolver::coarse_solve(double* x) const {
-  const int bw = coarse_bw_, w1 = bw + 1;
-  const double* band = coarse_band_.data();
-  for (int i = 0; i < coarse_n_; ++i) {
+SR_SOLVER_CLONES void band_backward(const double* __restrict band, double* __restrict x, int n, int bw) {
+  const int w1 = bw + 1;
+  for (int i = n - 1; i >= 0; --i) {
     const double* li = band + static_cast<std::size_t>(i) * w1;
-    double s = x[i];
-    for (int k = std::max(0, i - bw); k < i; ++k) s -= li[i - k] * x[k];
-    x[i] = s / li[0];
+    const double xi = x[i] / li[0];
+    x[i] = xi;
+    const int len = std::min(i, bw);
+    double* xb = x + i - len;  // x[i-len] .. x[i-1]; li[len] .. li[1]
+    for (int k = 0; k < len; ++k) xb[k] -= li[len - k] * xi;
   }
-  for (int i = coarse_n_ - 1; i >= 0; --i) {
-    double s = x[i];
-    const int k1 = std::min(coarse_n_ - 1, i + bw);
-    for (int k = i + 1; k <= k1; ++k) s -= band[static_cast<std::size_t>(k) * w1 + (k - i)] * x[k];
-    x[i] = s / band[static_cast<std::size_t>(i) * w1];
-  }
+}
+
+}  // namespace
+
+void WarpSolver::coarse_solve(double* x) const {
+  band_forward(coarse_band_.data(), x, coarse_n_, coarse_bw_);
+  band_backward(coarse_band_.data(), x, coarse_n_, coarse_bw_);
 }
 
 // Time-line preconditioner: for every grid vertex, the exact inverse of the
@@ -281,70 +409,119 @@ void WarpSolver::time_line_setup() {
       tl_a_[m] = 1.0 / d0;
     }
   }
+  // The apply below reads masked pivots and couplings, so it needs no mask
+  // of its own: an eliminated node has zero pivots (its row of the inverse is
+  // zero), and a z-edge to or from one has zero coupling. The factorisation
+  // above never reads an eliminated node's pivots (its couplings are zero),
+  // so masking them afterwards changes nothing else; on free nodes the
+  // products by 1.0 are exact, so the bits are those of the masked form.
+  for (int f = 0; f < window_; ++f) {
+    const int x0 = x_index(f, 0, 0), y0 = y_index(f, 0);
+    for (int i = x0; i < x0 + ev; ++i) {
+      const bool live = f < frames_;
+      tl_w_[i] = live && f + 1 < frames_ ? wt[i] * fr[i] * fr[i + ev] : 0.0;
+      if (!live || fr[i] == 0) {
+        tl_a_[i] = 0;
+        tl_b_[i] = 0;
+      }
+      if (eyes_ == 2 && (i - x0) < nv_ && (!live || fr[i + nv_] == 0)) {
+        tl_c_[i] = 0;
+        tl_b_[i] = 0;
+      }
+    }
+    for (int i = y0; i < y0 + nv_; ++i) {
+      const bool live = f < frames_;
+      tl_w_[i] = live && f + 1 < frames_ ? wt[i] * fr[i] * fr[i + nv_] : 0.0;
+      if (!live || fr[i] == 0) tl_a_[i] = 0;
+    }
+  }
 }
+
+namespace {
+
+// Time-line forward and backward sweeps of one frame (the loops over the
+// frame's vertices are independent: vectorised; same IEEE operations in every
+// clone, no FMA, so every clone gives the same bits). `prev` and `cur` point
+// into the same vector one frame apart, never overlapping.
+SR_SOLVER_CLONES void tl_forward_x2(const double* __restrict r, const double* __restrict wprev,
+                                    const double* __restrict zprev, const double* __restrict a,
+                                    const double* __restrict b, const double* __restrict c, double* __restrict z,
+                                    int nv, bool first) {
+  const double* r1 = r + nv;
+  const double* w1 = wprev + nv;
+  const double* zp1 = zprev + nv;
+  double* z1 = z + nv;
+  if (first) {
+    for (int v = 0; v < nv; ++v) {
+      const double y0 = r[v], y1 = r1[v];
+      z[v] = a[v] * y0 + b[v] * y1;
+      z1[v] = b[v] * y0 + c[v] * y1;
+    }
+  } else {
+    for (int v = 0; v < nv; ++v) {
+      const double y0 = r[v] + wprev[v] * zprev[v], y1 = r1[v] + w1[v] * zp1[v];
+      z[v] = a[v] * y0 + b[v] * y1;
+      z1[v] = b[v] * y0 + c[v] * y1;
+    }
+  }
+}
+
+SR_SOLVER_CLONES void tl_backward_x2(const double* __restrict w, const double* __restrict znext,
+                                     const double* __restrict a, const double* __restrict b,
+                                     const double* __restrict c, double* __restrict z, int nv) {
+  for (int v = 0; v < nv; ++v) {
+    const double s0 = w[v] * znext[v], s1 = w[v + nv] * znext[v + nv];
+    z[v] += a[v] * s0 + b[v] * s1;
+    z[v + nv] += b[v] * s0 + c[v] * s1;
+  }
+}
+
+SR_SOLVER_CLONES void tl_forward_1(const double* __restrict r, const double* __restrict wprev,
+                                   const double* __restrict zprev, const double* __restrict a, double* __restrict z,
+                                   int n, bool first) {
+  if (first) {
+    for (int v = 0; v < n; ++v) z[v] = a[v] * r[v];
+  } else {
+    for (int v = 0; v < n; ++v) z[v] = a[v] * (r[v] + wprev[v] * zprev[v]);
+  }
+}
+
+SR_SOLVER_CLONES void tl_backward_1(const double* __restrict w, const double* __restrict znext,
+                                    const double* __restrict a, double* __restrict z, int n) {
+  for (int v = 0; v < n; ++v) z[v] += a[v] * (w[v] * znext[v]);
+}
+
+}  // namespace
 
 void WarpSolver::time_line_apply(const double* r, double* z) const {
   const int ev = eyes_ * nv_;
-  const double* fr = free_.data();
-  const double* wt = w_t_.data();
+  const double* w = tl_w_.data();
   const double* a = tl_a_.data();
   const double* b = tl_b_.data();
   const double* c = tl_c_.data();
-  for (int i = 0; i < length_; ++i) z[i] = 0;
+  // Only the window's frames are written below: the rest (pads, frames past
+  // a short window) must read as zero.
+  std::fill(z, z + pad_, 0.0);
+  std::fill(z + x_index(frames_, 0, 0), z + y_index(0, 0), 0.0);
+  std::fill(z + y_index(frames_, 0), z + length_, 0.0);
   // Forward: w_f = S_f^-1 (r_f + T_{f-1} w_{f-1}), kept in z.
   for (int f = 0; f < frames_; ++f) {
-    const int x0 = x_index(f, 0, 0);
-    if (eyes_ == 2) {
-      for (int v = 0; v < nv_; ++v) {
-        const int n0 = x0 + v, n1 = n0 + nv_;
-        double y0 = r[n0] * fr[n0], y1 = r[n1] * fr[n1];
-        if (f > 0) {
-          y0 += wt[n0 - ev] * fr[n0 - ev] * fr[n0] * z[n0 - ev];
-          y1 += wt[n1 - ev] * fr[n1 - ev] * fr[n1] * z[n1 - ev];
-        }
-        z[n0] = a[n0] * y0 + b[n0] * y1;
-        z[n1] = b[n0] * y0 + c[n0] * y1;
-      }
-    } else {
-      for (int v = 0; v < nv_; ++v) {
-        const int n0 = x0 + v;
-        double y0 = r[n0] * fr[n0];
-        if (f > 0) y0 += wt[n0 - ev] * fr[n0 - ev] * fr[n0] * z[n0 - ev];
-        z[n0] = a[n0] * y0;
-      }
-    }
-    const int y0i = y_index(f, 0);
-    for (int v = 0; v < nv_; ++v) {
-      const int m = y0i + v;
-      double y0 = r[m] * fr[m];
-      if (f > 0) y0 += wt[m - nv_] * fr[m - nv_] * fr[m] * z[m - nv_];
-      z[m] = a[m] * y0;
-    }
+    const int x0 = x_index(f, 0, 0), y0 = y_index(f, 0);
+    if (eyes_ == 2)
+      tl_forward_x2(r + x0, w + x0 - ev, z + x0 - ev, a + x0, b + x0, c + x0, z + x0, nv_, f == 0);
+    else
+      tl_forward_1(r + x0, w + x0 - ev, z + x0 - ev, a + x0, z + x0, nv_, f == 0);
+    tl_forward_1(r + y0, w + y0 - nv_, z + y0 - nv_, a + y0, z + y0, nv_, f == 0);
   }
   // Backward: z_f = w_f + S_f^-1 T_f z_{f+1}.
   for (int f = frames_ - 2; f >= 0; --f) {
-    const int x0 = x_index(f, 0, 0);
-    if (eyes_ == 2) {
-      for (int v = 0; v < nv_; ++v) {
-        const int n0 = x0 + v, n1 = n0 + nv_;
-        const double s0 = wt[n0] * fr[n0] * fr[n0 + ev] * z[n0 + ev];
-        const double s1 = wt[n1] * fr[n1] * fr[n1 + ev] * z[n1 + ev];
-        z[n0] += a[n0] * s0 + b[n0] * s1;
-        z[n1] += b[n0] * s0 + c[n0] * s1;
-      }
-    } else {
-      for (int v = 0; v < nv_; ++v) {
-        const int n0 = x0 + v;
-        z[n0] += a[n0] * (wt[n0] * fr[n0] * fr[n0 + ev] * z[n0 + ev]);
-      }
-    }
-    const int y0i = y_index(f, 0);
-    for (int v = 0; v < nv_; ++v) {
-      const int m = y0i + v;
-      z[m] += a[m] * (wt[m] * fr[m] * fr[m + nv_] * z[m + nv_]);
-    }
+    const int x0 = x_index(f, 0, 0), y0 = y_index(f, 0);
+    if (eyes_ == 2)
+      tl_backward_x2(w + x0, z + x0 + ev, a + x0, b + x0, c + x0, z + x0, nv_);
+    else
+      tl_backward_1(w + x0, z + x0 + ev, a + x0, z + x0, nv_);
+    tl_backward_1(w + y0, z + y0 + nv_, a + y0, z + y0, nv_);
   }
-  for (int i = 0; i < length_; ++i) z[i] *= fr[i];
 }
 
 // The matrix the time-line preconditioner inverts, applied plainly (for the
@@ -379,6 +556,94 @@ void WarpSolver::apply_time_line_matrix(const double* z, double* out) const {
       out[m] = s;
     }
   }
+}
+
+// P' A_s P x by its definition: prolong, the stencil product, restrict (for
+// the kernel-versus-reference test of the banded Cholesky and its solves).
+void WarpSolver::apply_coarse_reference(const double* x, double* out) const {
+  std::vector<double> fine(length_, 0.0), prod(length_, 0.0);
+  std::vector<int> live(coarse_n_, 0);
+  const double* fr = free_.data();
+  for (int i = 0; i < length_; ++i)
+    if (node_agg_[i] >= 0 && fr[i] != 0) {
+      fine[i] = x[node_agg_[i]];
+      live[node_agg_[i]] = 1;
+    }
+  apply_local(fine.data(), prod.data());
+  for (int a = 0; a < coarse_n_; ++a) out[a] = live[a] ? 0.0 : x[a];
+  for (int i = 0; i < length_; ++i)
+    if (node_agg_[i] >= 0 && fr[i] != 0) out[node_agg_[i]] += prod[i];
+}
+
+// The plain forms (the code before the kernels above): the time-line
+// block-tridiagonal solve with the masks multiplied in, and the cycle with
+// separate stencil, residual, restriction and prolongation loops.
+void WarpSolver::apply_two_level_reference(const double* r, double* z) const {
+  const int n = length_, ev = eyes_ * nv_;
+  const double* fr = free_.data();
+  const double* wt = w_t_.data();
+  const double* a = tl_a_.data();
+  const double* b = tl_b_.data();
+  const double* c = tl_c_.data();
+  auto line = [&](const double* rr, double* zz) {
+    for (int i = 0; i < n; ++i) zz[i] = 0;
+    for (int f = 0; f < frames_; ++f) {
+      for (int v = 0; v < nv_; ++v) {
+        const int n0 = x_index(f, 0, v);
+        if (eyes_ == 2) {
+          const int n1 = n0 + nv_;
+          double y0 = rr[n0] * fr[n0], y1 = rr[n1] * fr[n1];
+          if (f > 0) {
+            y0 += wt[n0 - ev] * fr[n0 - ev] * fr[n0] * zz[n0 - ev];
+            y1 += wt[n1 - ev] * fr[n1 - ev] * fr[n1] * zz[n1 - ev];
+          }
+          zz[n0] = a[n0] * y0 + b[n0] * y1;
+          zz[n1] = b[n0] * y0 + c[n0] * y1;
+        } else {
+          double y0 = rr[n0] * fr[n0];
+          if (f > 0) y0 += wt[n0 - ev] * fr[n0 - ev] * fr[n0] * zz[n0 - ev];
+          zz[n0] = a[n0] * y0;
+        }
+      }
+      for (int v = 0; v < nv_; ++v) {
+        const int m = y_index(f, v);
+        double y0 = rr[m] * fr[m];
+        if (f > 0) y0 += wt[m - nv_] * fr[m - nv_] * fr[m] * zz[m - nv_];
+        zz[m] = a[m] * y0;
+      }
+    }
+    for (int f = frames_ - 2; f >= 0; --f) {
+      for (int v = 0; v < nv_; ++v) {
+        const int n0 = x_index(f, 0, v);
+        if (eyes_ == 2) {
+          const int n1 = n0 + nv_;
+          const double s0 = wt[n0] * fr[n0] * fr[n0 + ev] * zz[n0 + ev];
+          const double s1 = wt[n1] * fr[n1] * fr[n1 + ev] * zz[n1 + ev];
+          zz[n0] += a[n0] * s0 + b[n0] * s1;
+          zz[n1] += b[n0] * s0 + c[n0] * s1;
+        } else {
+          zz[n0] += a[n0] * (wt[n0] * fr[n0] * fr[n0 + ev] * zz[n0 + ev]);
+        }
+      }
+      for (int v = 0; v < nv_; ++v) {
+        const int m = y_index(f, v);
+        zz[m] += a[m] * (wt[m] * fr[m] * fr[m + nv_] * zz[m + nv_]);
+      }
+    }
+    for (int i = 0; i < n; ++i) zz[i] *= fr[i];
+  };
+  std::vector<double> t(n), z2(n), cv(coarse_n_, 0.0);
+  line(r, z);
+  apply_local(z, t.data());
+  for (int i = 0; i < n; ++i)
+    if (node_agg_[i] >= 0) cv[node_agg_[i]] += fr[i] * (r[i] - t[i]);
+  coarse_solve(cv.data());
+  for (int i = 0; i < n; ++i)
+    if (node_agg_[i] >= 0) z[i] += fr[i] * cv[node_agg_[i]];
+  apply_local(z, t.data());
+  for (int i = 0; i < n; ++i) t[i] = fr[i] * (r[i] - t[i]);
+  line(t.data(), z2.data());
+  for (int i = 0; i < n; ++i) z[i] += z2[i];
 }
 
 }  // namespace sr

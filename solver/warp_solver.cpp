@@ -2,10 +2,11 @@
 
 #include <algorithm>
 #include <chrono>
-#include <limits>
 #include <cmath>
+#include <limits>
 #include <string>
 
+#include "solver/solver_clones.h"
 
 namespace sr {
 
@@ -43,6 +44,9 @@ constexpr int kMaxRounds = 12;
 // min sum (c_f - raw_f)^2 + mu sum (c_{f+1} - c_f)^2 (a tridiagonal solve).
 constexpr double kCropSmoothing = 16;
 constexpr double kCheckTolerance = 1e-10;
+// Output size (px, larger side) up to which the tolerance applies as set;
+// larger outputs stop proportionally tighter (WarpSolverSettings::tolerance).
+constexpr double kToleranceReferencePx = 640;
 constexpr int kCheckBudget = 200000;
 constexpr uint8_t kHardStructural = 1, kHardClamp = 2;
 // An Eq. 6 weight this large pins its vertex to within 1e-5 px anyway; it is
@@ -94,6 +98,9 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   if (!(s.boundary_weight_scale > 0 && s.boundary_weight_scale <= 1e6))
     return invalid_argument("solver: boundary_weight_scale must be in (0, 1e6]");
   s_ = s;
+  // The pixel bound of the stopping rule (settings): the error left at a
+  // relative tolerance grows with the output size.
+  tol_ = s_.tolerance * std::min(1.0, kToleranceReferencePx / std::max(s.target_width, s.target_height));
   nc_ = g.cols + 1;
   nr_ = g.rows + 1;
   nv_ = nc_ * nr_;
@@ -131,13 +138,14 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   length_ = nx_ + ny_ + 3 * pad_;
   const std::size_t n = static_cast<std::size_t>(length_);
   for (std::vector<double>* v : {&w_c_, &w_r_, &w_t_, &w_e_, &diag_, &b_, &free_, &extra_, &fixed_val_, &u_, &r_, &z_,
-                                 &p_, &q_, &inv_sqrt_diag_, &u_ref_, &post_, &u_prev_, &tl_a_, &tl_b_, &tl_c_,
+                                 &p_, &q_, &inv_sqrt_diag_, &u_ref_, &post_, &u_prev_, &tl_a_, &tl_b_, &tl_c_, &tl_w_,
                                  &edge_w_c_, &edge_w_r_, &lambda_, &lambda_target_, &energy_tmp_})
     v->assign(n, 0.0);
   hard_.assign(n, 0);
   const int max_objects = eyes_ * window_ * nq_ + 1;
   objects_.assign(static_cast<std::size_t>(max_objects) + 1, Object{});
   obj_scratch_.assign(static_cast<std::size_t>(max_objects + 1) * 8, 0.0);
+  obj_pull_.assign(4 * static_cast<std::size_t>(nv_ + nc_), 0.0);  // the nc leading zeros of each stay zero
   std::size_t hash_size = 1;
   while (hash_size < static_cast<std::size_t>(2 * max_objects)) hash_size <<= 1;
   hash_key_.assign(hash_size, 0);
@@ -167,6 +175,8 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   coarse_n_ = 2 * window_ * per_frame;
   coarse_bw_ = per_frame;
   node_agg_.assign(n, -1);
+  v_agg_.resize(nv_);
+  for (int v = 0; v < nv_; ++v) v_agg_[v] = agg_r_[v / nc_] * nac_ + agg_c_[v % nc_];
   for (int f = 0; f < window_; ++f)
     for (int v = 0; v < nv_; ++v) {
       const int a = agg_r_[v / nc_] * nac_ + agg_c_[v % nc_];
@@ -251,36 +261,77 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
   const bool fixed_mode = s_.mode == WarpSolverSettings::Mode::kFixed;
 
   // ---- Objects: one slot per id seen in the window (quad_object -1 is the
-  // background, one more object), centroid over space, time and eyes.
+  // background, one more object), and the frames it appears in.
   ++gen_;
   object_count_ = 0;
   for (int f = 0; f < frames_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       const GridSignificance& gs = *sig[f * eyes_ + e];
       int32_t* qs = &quad_slot_[static_cast<std::size_t>(f * eyes_ + e) * nq_];
+      for (int q = 0; q < nq_; ++q) {
+        const int slot = object_slot(gs.quad_object[q] < 0 ? -1 : gs.quad_object[q]);
+        qs[q] = slot;
+        Object& o = objects_[slot];
+        if (o.count == 0) o.f_first = f;
+        o.f_last = f;
+        o.count += 1;
+      }
+    }
+  // The pivot frame of each object's representative edge. The paper takes the
+  // edge closest to the centre of the volumetric object; the sliding window
+  // only sees a 30-frame slice of it, and a representative edge that changes
+  // changes the energy of every frame the windows share (the warm start is
+  // then as far off as a cold one: measured 40-80 iterations against 1-12,
+  // docs/SOLVER.md). An edge at frame t stays in floor(t / S) + 1 windows,
+  // so the pivot is the most central frame of those that live longest: the
+  // latest multiple of the stride within the object's frames (or its last
+  // frame), moved back to the latest frame that has the object's quads (an
+  // object may leave and come back). Spatially it is the edge closest to the
+  // object's centre in that frame.
+  const int stride = std::max(1, s_.stride);
+  for (int o = 0; o < object_count_; ++o) {
+    Object& ob = objects_[o];
+    ob.pivot_f = ob.f_last - ob.f_last % stride;  // the target; the frame is found below
+    if (ob.pivot_f < ob.f_first) ob.pivot_f = ob.f_last;
+    ob.sum_t = -1;  // latest frame <= target holding the object
+  }
+  for (int f = 0; f < frames_; ++f)
+    for (int e = 0; e < eyes_; ++e) {
+      const int32_t* qs = &quad_slot_[static_cast<std::size_t>(f * eyes_ + e) * nq_];
+      for (int q = 0; q < nq_; ++q) {
+        Object& o = objects_[qs[q]];
+        if (f <= o.pivot_f) o.sum_t = f;
+      }
+    }
+  for (int o = 0; o < object_count_; ++o) {
+    Object& ob = objects_[o];
+    ob.pivot_f = static_cast<int>(ob.sum_t);  // >= f_first, which holds the object
+    ob.sum_t = 0;
+  }
+  for (int f = 0; f < frames_; ++f)
+    for (int e = 0; e < eyes_; ++e) {
+      const int32_t* qs = &quad_slot_[static_cast<std::size_t>(f * eyes_ + e) * nq_];
       for (int r = 0; r + 1 < nr_; ++r)
         for (int c = 0; c + 1 < nc_; ++c) {
-          const int q = r * (nc_ - 1) + c;
-          const int slot = object_slot(gs.quad_object[q] < 0 ? -1 : gs.quad_object[q]);
-          qs[q] = slot;
-          Object& o = objects_[slot];
+          Object& o = objects_[qs[r * (nc_ - 1) + c]];
+          if (o.pivot_f != f) continue;
           o.sum_x += (c + 0.5) * cw_;
           o.sum_y += (r + 0.5) * ch_;
-          o.sum_t += f;
-          o.count += 1;
+          o.sum_t += 1;
         }
     }
   for (int o = 0; o < object_count_; ++o) {
     Object& ob = objects_[o];
-    ob.sum_x /= ob.count;
-    ob.sum_y /= ob.count;
-    ob.sum_t /= ob.count;
+    ob.sum_x /= ob.sum_t;  // sum_t: the object's quads in the pivot frame (> 0)
+    ob.sum_y /= ob.sum_t;
+    ob.sum_t = ob.pivot_f;
   }
 
   // ---- Edge owners (clarification 5: the object covering most of the
   // adjacent quads; a 1:1 tie goes to the more significant quad, then to the
   // quad above / left) and the representative edge: the owned edge closest to
-  // the object's space-time centre (Section III-B), first in scan order on ties.
+  // the object's pivot (centre of the pivot frame, above), first in scan order
+  // on ties.
   std::fill(edge_obj_c_.begin(), edge_obj_c_.end(), dummy);
   std::fill(edge_obj_r_.begin(), edge_obj_r_.end(), dummy);
   std::fill(edge_w_c_.begin(), edge_w_c_.end(), 0.0);
@@ -360,6 +411,7 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
     objects_[slot].rep_x = n;
     objects_[slot].rep_dir = dir;
   }
+
   // Similarities T (clarification 5), from the undeformed edges: an edge along
   // c is (cw, 0), along r (0, ch); T = e_j / C as complex numbers.
   for (int o = 0; o < object_count_; ++o) {
@@ -550,35 +602,87 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
     if (free_[i] != 0) inv_sqrt_diag_[i] = 1.0 / diag_[i];  // holds 1/d: the weights of the stopping norm
 }
 
+namespace {
+
+// One block of the stencil product (x or y nodes [n0, n1)): the neighbours at
+// fixed offsets +-1 (c), +-nc (r), +-nt (time) and, for x of two eyes, +-ne
+// (the other eye). The pads hold zeros, so there are no branches. kResidual:
+// out = fr (r - A_s u) instead (the two-level cycle's residuals, one pass).
+template <bool kEyes, bool kResidual>
+inline void stencil_block(const double* __restrict u, double* __restrict out, const double* __restrict d,
+                          const double* __restrict wc, const double* __restrict wr, const double* __restrict wt,
+                          const double* __restrict we, const double* __restrict r, const double* __restrict fr,
+                          int n0, int n1, int nc, int nt, int ne) {
+  for (int n = n0; n < n1; ++n) {
+    double s = d[n] * u[n] - (wc[n] * u[n + 1] + wc[n - 1] * u[n - 1]) - (wr[n] * u[n + nc] + wr[n - nc] * u[n - nc]) -
+               (wt[n] * u[n + nt] + wt[n - nt] * u[n - nt]);
+    if constexpr (kEyes) s -= we[n] * u[n + ne] + we[n - ne] * u[n - ne];
+    if constexpr (kResidual)
+      out[n] = fr[n] * (r[n] - s);
+    else
+      out[n] = s;
+  }
+}
+
+template <bool kResidual>
+SR_SOLVER_CLONES void stencil_x2(const double* u, double* out, const double* d, const double* wc, const double* wr,
+                                 const double* wt, const double* we, const double* r, const double* fr, int n0, int n1,
+                                 int nc, int nt, int ne) {
+  stencil_block<true, kResidual>(u, out, d, wc, wr, wt, we, r, fr, n0, n1, nc, nt, ne);
+}
+
+template <bool kResidual>
+SR_SOLVER_CLONES void stencil_1(const double* u, double* out, const double* d, const double* wc, const double* wr,
+                                const double* wt, const double* r, const double* fr, int n0, int n1, int nc, int nt) {
+  stencil_block<false, kResidual>(u, out, d, wc, wr, wt, nullptr, r, fr, n0, n1, nc, nt, 0);
+}
+
+}  // namespace
+
 // The stencil part: a weighted graph Laplacian plus a diagonal, in one pass
 // per block with the neighbours at fixed offsets (the pads hold zeros).
-void WarpSolver::apply_local(const double* u, double* out) const {
-  const int ev = eyes_ * nv_, nc = nc_, vs = eyes_ == 2 ? nv_ : 0;
-  const double* wc = w_c_.data();
-  const double* wr = w_r_.data();
-  const double* wt = w_t_.data();
-  const double* we = w_e_.data();
-  const double* d = diag_.data();
+template <bool kResidual>
+void WarpSolver::stencil(const double* u, const double* r, double* out) const {
+  const int ev = eyes_ * nv_;
   const int x0 = pad_, x1 = pad_ + nx_;
-  if (vs) {
-    for (int n = x0; n < x1; ++n)
-      out[n] = d[n] * u[n] - (wc[n] * u[n + 1] + wc[n - 1] * u[n - 1]) - (wr[n] * u[n + nc] + wr[n - nc] * u[n - nc]) -
-               (wt[n] * u[n + ev] + wt[n - ev] * u[n - ev]) - (we[n] * u[n + vs] + we[n - vs] * u[n - vs]);
-  } else {
-    for (int n = x0; n < x1; ++n)
-      out[n] = d[n] * u[n] - (wc[n] * u[n + 1] + wc[n - 1] * u[n - 1]) - (wr[n] * u[n + nc] + wr[n - nc] * u[n - nc]) -
-               (wt[n] * u[n + ev] + wt[n - ev] * u[n - ev]);
-  }
-  const int y0 = 2 * pad_ + nx_, y1 = y0 + ny_, nv = nv_;
-  for (int m = y0; m < y1; ++m)
-    out[m] = d[m] * u[m] - (wc[m] * u[m + 1] + wc[m - 1] * u[m - 1]) - (wr[m] * u[m + nc] + wr[m - nc] * u[m - nc]) -
-             (wt[m] * u[m + nv] + wt[m - nv] * u[m - nv]);
+  const double* fr = free_.data();
+  if (eyes_ == 2)
+    stencil_x2<kResidual>(u, out, diag_.data(), w_c_.data(), w_r_.data(), w_t_.data(), w_e_.data(), r, fr, x0, x1,
+                          nc_, ev, nv_);
+  else
+    stencil_1<kResidual>(u, out, diag_.data(), w_c_.data(), w_r_.data(), w_t_.data(), r, fr, x0, x1, nc_, ev);
+  const int y0 = 2 * pad_ + nx_, y1 = y0 + ny_;
+  stencil_1<kResidual>(u, out, diag_.data(), w_c_.data(), w_r_.data(), w_t_.data(), r, fr, y0, y1, nc_, nv_);
   for (int i = 0; i < pad_; ++i) {
     out[i] = 0;
     out[x1 + i] = 0;
     out[y1 + i] = 0;
   }
 }
+
+void WarpSolver::apply_local(const double* u, double* out) const { stencil<false>(u, nullptr, out); }
+
+// out = fr (r - A_s u): masked residual of the stencil part.
+void WarpSolver::local_residual(const double* u, const double* r, double* out) const { stencil<true>(u, r, out); }
+
+namespace {
+
+// The pull form of Eq. 2's scatter for one (frame, eye) block: node v of the
+// block receives -h(v-1) - v(v-nc) from the edges ending at it and +h(v) +
+// v(v) from the edges starting at it, in that order (which is the order in
+// which the edge-by-edge scatter added them). h and v have nc zeros in front
+// (no edge ends at the first row); h(v-1) at c = 0 is the previous row's last
+// column, whose weight is zero. No dependency between nodes: vectorised.
+SR_SOLVER_CLONES void object_pull(double* __restrict ox, double* __restrict oy, const double* __restrict hx,
+                                  const double* __restrict hy, const double* __restrict vx,
+                                  const double* __restrict vy, int nv, int nc) {
+  for (int v = 0; v < nv; ++v) {
+    ox[v] = (((ox[v] - vx[v - nc]) - hx[v - 1]) + hx[v]) + vx[v];
+    oy[v] = (((oy[v] - vy[v - nc]) - hy[v - 1]) + hy[v]) + vy[v];
+  }
+}
+
+}  // namespace
 
 // Eq. 2's cross terms -2 w_j e_j' T_j C: per object a rank-4 correction,
 // applied as a gather of sum_j w_j e_j over the object's edges, then a
@@ -591,19 +695,46 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
     for (int k = 0; k < 4; ++k) sc[8 * o + k] = 0;
   for (int k = 0; k < 8; ++k) sc[8 * dummy + k] = 0;
   const int nc = nc_;
+  // Gather. Runs of edges with one owner (most of a row) are summed in
+  // registers and stored when the owner changes: the same additions in the
+  // same order as adding into the slot edge by edge, without the chain of
+  // store-to-load round trips through memory.
   for (int f = 0; f < frames_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       const int n0 = x_index(f, e, 0), m0 = y_index(f, 0);
+      const int32_t* oc = edge_obj_c_.data() + n0;
+      const int32_t* orr = edge_obj_r_.data() + n0;
+      const double* wcp = edge_w_c_.data() + n0;
+      const double* wrp = edge_w_r_.data() + n0;
+      const double* ux = u + n0;
+      const double* uy = u + m0;
+      int hc = oc[0], vc = orr[0];
+      double h0 = sc[8 * hc], h1 = sc[8 * hc + 1], v0 = sc[8 * vc + 2], v1 = sc[8 * vc + 3];
       for (int v = 0; v < nv_; ++v) {
-        const int n = n0 + v, m = m0 + v;
-        const double wc = edge_w_c_[n], wr = edge_w_r_[n];
-        double* sh = sc + 8 * edge_obj_c_[n];
-        sh[0] += wc * (u[n + 1] - u[n]);
-        sh[1] += wc * (u[m + 1] - u[m]);
-        double* sv = sc + 8 * edge_obj_r_[n] + 2;
-        sv[0] += wr * (u[n + nc] - u[n]);
-        sv[1] += wr * (u[m + nc] - u[m]);
+        if (oc[v] != hc) {
+          sc[8 * hc] = h0;
+          sc[8 * hc + 1] = h1;
+          hc = oc[v];
+          h0 = sc[8 * hc];
+          h1 = sc[8 * hc + 1];
+        }
+        if (orr[v] != vc) {
+          sc[8 * vc + 2] = v0;
+          sc[8 * vc + 3] = v1;
+          vc = orr[v];
+          v0 = sc[8 * vc + 2];
+          v1 = sc[8 * vc + 3];
+        }
+        const double wc = wcp[v], wr = wrp[v];
+        h0 += wc * (ux[v + 1] - ux[v]);
+        h1 += wc * (uy[v + 1] - uy[v]);
+        v0 += wr * (ux[v + nc] - ux[v]);
+        v1 += wr * (uy[v + nc] - uy[v]);
       }
+      sc[8 * hc] = h0;
+      sc[8 * hc + 1] = h1;
+      sc[8 * vc + 2] = v0;
+      sc[8 * vc + 3] = v1;
     }
   const int ev = eyes_ * nv_;
   for (int o = 0; o < nobj; ++o) {
@@ -628,25 +759,28 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
     out[m + off] -= gy;
     out[m] += gy;
   }
+  // Scatter of w_j T_j C, per block: the edge values first (an indexed
+  // read per edge), then the pull.
+  double* hx = obj_pull_.data() + nc;
+  double* hy = hx + (nv_ + nc);
+  double* vx = hy + (nv_ + nc);
+  double* vy = vx + (nv_ + nc);
   for (int f = 0; f < frames_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       const int n0 = x_index(f, e, 0), m0 = y_index(f, 0);
+      const int32_t* oc = edge_obj_c_.data() + n0;
+      const int32_t* orr = edge_obj_r_.data() + n0;
+      const double* wcp = edge_w_c_.data() + n0;
+      const double* wrp = edge_w_r_.data() + n0;
       for (int v = 0; v < nv_; ++v) {
-        const int n = n0 + v, m = m0 + v;
-        const double wc = edge_w_c_[n], wr = edge_w_r_[n];
-        const double* hc = sc + 8 * edge_obj_c_[n] + 4;
-        const double hx = wc * hc[0], hy = wc * hc[1];
-        out[n] += hx;
-        out[n + 1] -= hx;
-        out[m] += hy;
-        out[m + 1] -= hy;
-        const double* vc = sc + 8 * edge_obj_r_[n] + 6;
-        const double vx = wr * vc[0], vy = wr * vc[1];
-        out[n] += vx;
-        out[n + nc] -= vx;
-        out[m] += vy;
-        out[m + nc] -= vy;
+        const double* hc = sc + 8 * oc[v] + 4;
+        const double* vc = sc + 8 * orr[v] + 6;
+        hx[v] = wcp[v] * hc[0];
+        hy[v] = wcp[v] * hc[1];
+        vx[v] = wrp[v] * vc[0];
+        vy[v] = wrp[v] * vc[1];
       }
+      object_pull(out + n0, out + m0, hx, hy, vx, vy, nv_, nc);
     }
 }
 
@@ -802,13 +936,13 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   for (int round = 0; round < kMaxRounds; ++round) {
     assemble(sig);
     precond_setup();
-    total += cg(s_.tolerance, s_.max_iterations - total, &res, &nan);
+    total += cg(tol_, s_.max_iterations - total, &res, &nan);
     report->relative_residual = res;
     if (nan) {
       reason = "nan";
       break;
     }
-    if (!(res <= s_.tolerance)) {
+    if (!(res <= tol_)) {
       reason = "no convergence";
       break;
     }

@@ -33,9 +33,13 @@ struct WarpSolverSettings {
   double alpha = 0.5, k_max = 100;  // Eq. 4
   // Stopping rule: the Jacobi-scaled residual ||D^-1/2 (b - A x)|| relative to
   // that of the uniform scale (the cold start), D = diag A, over the free
-  // unknowns, falls below tolerance.
+  // unknowns, falls below tolerance * min(1, 640 / max(target_width,
+  // target_height)). The measure is relative, and the uniform scale's
+  // residual grows with the frame, so the error it leaves in output pixels
+  // grows with the output size: the factor keeps the pixel bound above 640 px
+  // (1920x1080 -> 1440x1080 stops at tolerance / 2.25).
   // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md).
-  double tolerance = 5e-5;
+  double tolerance = 3.5e-5;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
   bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
   bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
@@ -76,7 +80,7 @@ struct WindowReport {
   const char* fallback_reason = "";  // static string: "degenerate", "no convergence", "nan", "fold", "coverage"
   bool converged = false;
   int iterations = 0;               // CG iterations, all rounds
-  double relative_residual = 0;     // of the last round, the stopping measure above
+  double relative_residual = 0;     // of the last round, the stopping measure above (before the size factor)
   int fold_repairs = 0;             // rounds that stiffened folded quads
   int coverage_repairs = 0;         // boundary vertices clamped to the crop edge (clarification 3)
   // Rounds x sides where significant content (w >= T_s) had left the crop
@@ -138,6 +142,16 @@ class WarpSolver {
   // product of the matrix that preconditioner inverts exactly (time-line).
   void apply_preconditioner(const double* r, double* z);
   void apply_time_line_matrix(const double* z, double* out) const;
+  // The two-level coarse level: its size, the banded Cholesky solve in place,
+  // and, plainly, the matrix it inverts: P' A_s P over the free unknowns
+  // (P: piecewise constant on the aggregates), identity rows for aggregates
+  // without a free unknown. Allocates (test only).
+  int coarse_size() const { return coarse_n_; }
+  void solve_coarse(double* x) const { coarse_solve(x); }
+  void apply_coarse_reference(const double* x, double* out) const;
+  // The two-level cycle written plainly (masks multiplied in, no fused or
+  // vectorised kernels): the reference for apply_preconditioner. Allocates.
+  void apply_two_level_reference(const double* r, double* z) const;
   // Index of vertex v of window frame f, eye e: x and y in the vector.
   int x_index(int f, int e, int v) const { return pad_ + (f * eyes_ + e) * nv_ + v; }
   int y_index(int f, int v) const { return 2 * pad_ + nx_ + f * nv_ + v; }
@@ -156,6 +170,9 @@ class WarpSolver {
   void coarse_solve(double* rc) const;
   int coarse_index(int i) const;  // aggregate of node i (padded index), -1 if none
   void apply_local(const double* u, double* out) const;
+  void local_residual(const double* u, const double* r, double* out) const;  // fr (r - A_s u)
+  template <bool kResidual>
+  void stencil(const double* u, const double* r, double* out) const;
   void apply_objects(const double* u, double* out) const;
   void apply_masked(const double* u, double* out) const;
   int enforce_coverage(const GridSignificance* const* sig, int* content_clamps);
@@ -197,7 +214,8 @@ class WarpSolver {
   // Objects of the window (Eq. 2).
   struct Object {
     int32_t id;
-    double sum_x, sum_y, sum_t, count;
+    double sum_x, sum_y, sum_t, count;  // pivot: centre (x, y) and frame (t); count of quads in the window
+    int f_first, f_last, pivot_f;       // frames of the window the object appears in; the pivot frame
     int rep_x;         // x index of the representative edge's first vertex
     int rep_dir;       // 0: along c (+1), 1: along r (+nc)
     double best_d2;
@@ -219,22 +237,27 @@ class WarpSolver {
   mutable std::vector<double> energy_tmp_;
   // Product scratch, per object slot (+ the dummy).
   mutable std::vector<double> obj_scratch_;
+  // Eq. 2 scatter scratch: per (frame, eye) block the four edge values per
+  // vertex (x and y of T_h C and T_v C times w), each after nc zeros.
+  mutable std::vector<double> obj_pull_;
 
   // CG vectors.
   std::vector<double> uniform_;  // the uniform scale, every frame of the window
   std::vector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_;
   // Time-line preconditioner: per node the factored 2x2 (x) or scalar (y) pivots.
-  std::vector<double> tl_a_, tl_b_, tl_c_;
+  // tl_w_: the z-edge coupling to the next frame, zero if either end is eliminated.
+  std::vector<double> tl_a_, tl_b_, tl_c_, tl_w_;
   // Two-level preconditioner: aggregates of about 4x4 vertices per frame (x:
   // both eyes together), the Galerkin coarse operator in band storage,
   // factored by banded Cholesky.
-  std::vector<int> agg_c_, agg_r_, node_agg_;
+  std::vector<int> agg_c_, agg_r_, node_agg_, v_agg_;  // v_agg_: aggregate of vertex v within its frame
   int nac_ = 0, nar_ = 0, coarse_n_ = 0, coarse_bw_ = 0;
   std::vector<double> coarse_band_, coarse_v_, tl_t_, tl_z_;
   // Fixed mode: per frame crop offset on the shrunk axis (shrink frame).
   std::vector<double> crop_off_, crop_raw_;
   double anchor_crop_ = 0;
 
+  double tol_ = 0;  // tolerance with the output-size factor (settings)
   Eigen::ComputationInfo info_ = Eigen::Success;
   int last_iterations_ = 0;
   double last_error_ = 0;

@@ -196,6 +196,62 @@ TEST(SolverKernels, TwoLevelPreconditionerIsSymmetric) {
   EXPECT_GT(xx, 0);
 }
 
+// The coarse level's banded Cholesky and triangular solves (blocked sums,
+// column-wise back substitution) against the plain Galerkin product P' A_s P,
+// on a warm, anchored window and on a short one (aggregates of frames past
+// the window are identity rows).
+TEST(SolverKernels, CoarseSolveInvertsTheGalerkinOperator) {
+  WarpSolverSettings s = default_settings();
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 6, 5), 46);
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
+  solver.advance(8);
+  for (int frames : {30, 17}) {
+    ASSERT_TRUE(solver.solve(clip.at(8), frames, &rep).is_ok());
+    ASSERT_FALSE(rep.fallback);
+    const int n = solver.coarse_size();
+    std::mt19937 rng(13 + frames);
+    std::uniform_real_distribution<double> u(-1, 1);
+    std::vector<double> b(n), x(n), back(n);
+    for (int i = 0; i < n; ++i) b[i] = u(rng);
+    x = b;
+    solver.solve_coarse(x.data());
+    solver.apply_coarse_reference(x.data(), back.data());
+    for (int i = 0; i < n; ++i) ASSERT_NEAR(back[i], b[i], 1e-8) << "aggregate " << i << " frames " << frames;
+  }
+}
+
+// The optimised two-level kernels (masked time-line pivots, vectorised
+// sweeps, fused residual stencil, run-length restriction, blocked
+// prolongation) against the plain cycle kept in the solver as the reference:
+// the same bits, on random input, stereo and mono, full and short windows.
+TEST(SolverKernels, TwoLevelCycleMatchesItsPlainReference) {
+  for (int eyes : {2, 1})
+    for (int frames : {12, 7}) {
+      WarpSolverSettings s = default_settings();
+      s.eyes = eyes;
+      s.window = 12;
+      s.stride = 4;
+      Clip clip = make_clip(random_synthetic_scene(s.grid, 9, 4), 16, eyes);
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      WindowReport rep;
+      ASSERT_TRUE(solver.solve(clip.at(0), 12, &rep).is_ok());
+      solver.advance(4);
+      ASSERT_TRUE(solver.solve(clip.at(4), frames, &rep).is_ok());
+      const int n = solver.vector_length();
+      std::mt19937 rng(21 + frames);
+      std::uniform_real_distribution<double> u(-1, 1);
+      std::vector<double> r(n), fast(n), ref(n);
+      for (int i = 0; i < n; ++i) r[i] = solver.free_mask()[i] * u(rng);
+      solver.apply_preconditioner(r.data(), fast.data());
+      solver.apply_two_level_reference(r.data(), ref.data());
+      for (int i = 0; i < n; ++i) ASSERT_EQ(fast[i], ref[i]) << "eyes " << eyes << " frames " << frames << " node " << i;
+    }
+}
+
 TEST(Solver, IdentityTargetGivesZeroEnergyAndTheIdentityMesh) {
   WarpSolverSettings s = default_settings(640, 360, 640, 360);
   Clip clip = make_clip(random_synthetic_scene(s.grid, 21, 4), 46);
@@ -456,6 +512,57 @@ TEST(Solver, OrphanObjectAndShortFinalWindows) {
   solver.begin_scene();
   ASSERT_TRUE(solver.solve(clip.at(0), 1, &rep).is_ok());  // a one-frame scene
   EXPECT_FALSE(rep.fallback) << rep.fallback_reason;
+}
+
+// The representative edge's pivot frame (the latest multiple of the stride
+// within the object's frames, 24 here) may have none of the object's quads:
+// an object that leaves and comes back. The pivot then moves back to the
+// latest frame that has them (frame 10), and the operator still matches its
+// assembled reference (a pivot without quads had no representative edge).
+TEST(Solver, ObjectThatLeavesAndComesBackKeepsARepresentativeEdge) {
+  WarpSolverSettings s = default_settings();
+  SyntheticScene scene;
+  scene.grid = s.grid;
+  scene.objects.push_back(SyntheticObject{60, 180, 90, 120, 0, 0, 1.0f, 3});
+  scene.background_w = 0.1f;
+  Clip clip = make_clip(scene, 30);
+  const int cols = s.grid.cols;
+  for (int f = 0; f < 30; ++f) {
+    if (f > 10 && f < 26) continue;  // absent in frames 11..25, so at the target frame 24
+    for (int e = 0; e < 2; ++e) {
+      GridSignificance& g = clip.sig[f * 2 + e];
+      for (int r = 8; r < 11; ++r)
+        for (int c = 20; c < 23; ++c) {
+          g.quad_object[r * cols + c] = 60;
+          g.quad_significance[r * cols + c] = 0.6f;
+        }
+    }
+  }
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WindowReport rep;
+  ASSERT_TRUE(solver.solve(clip.at(0), 30, &rep).is_ok());
+  EXPECT_FALSE(rep.fallback) << rep.fallback_reason;
+  WarpMesh mesh;
+  for (int f = 0; f < 30; ++f)
+    for (int e = 0; e < 2; ++e) {
+      solver.get_mesh(f, e, &mesh);
+      expect_covered_and_unfolded(mesh, 480, 360);
+    }
+  Eigen::SparseMatrix<double> a;
+  Eigen::VectorXd b;
+  double c0;
+  solver.build_reference(&a, &b, &c0);
+  const int n = solver.vector_length();
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<double> u(-10, 10);
+  Eigen::VectorXd x(n);
+  for (int i = 0; i < n; ++i) x[i] = solver.free_mask()[i] != 0 ? u(rng) : 0.0;
+  std::vector<double> fast(n);
+  solver.apply_operator(x.data(), fast.data());
+  const Eigen::VectorXd ref = a * x;
+  const double scale = ref.cwiseAbs().maxCoeff();
+  for (int i = 0; i < n; ++i) ASSERT_NEAR(fast[i], ref[i], 1e-11 * scale) << "row " << i;
 }
 
 TEST(Solver, WeakBoundaryFloatsFarOutward) {

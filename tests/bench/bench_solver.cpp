@@ -2,7 +2,8 @@
 // default 32x18 grid (640x360 and 1920x1080 per eye: cells scale, the grid
 // does not), W = 30, S = 8, both eyes, the shipped tolerance, one thread.
 // Counters: iterations per window, ms per window, ms per frame amortised
-// (= window ms / stride), error_px of the emitted solution.
+// (= window ms / stride; wall time: under load read the CPU column, one
+// benchmark iteration being one window); BM_SolveWindowCheck: error_px_max.
 //
 //   ninja -C build-solver bench_solver && build-solver/bin/bench_solver
 #include <benchmark/benchmark.h>
@@ -83,6 +84,51 @@ BENCHMARK(BM_SolveWindow)
     ->ArgsProduct({{360, 1080}, {0, 1}, {0, 1, 2}})
     ->Unit(benchmark::kMillisecond)
     ->Iterations(10);
+
+// The accuracy bound at the shipped tolerance on the same windows (issue 4:
+// error_px_max <= 0.05 px): --solver-check's 1e-10 re-solve of every window,
+// so the time here is not the solver's. Counters: error_px_max over the
+// windows, and the iterations of the shipped solve for comparison.
+void BM_SolveWindowCheck(benchmark::State& state) {
+  const int h = static_cast<int>(state.range(0)), w = h * 16 / 9;
+  WarpSolverSettings s;
+  s.grid = GridSpec{32, 18, w, h};
+  s.target_width = h * 4 / 3;
+  s.target_height = h;
+  s.cold_start = state.range(1) != 0;
+  s.check = true;
+  const int frames = 30 + 8 * 12;
+  static Fixture fx360 = make_fixture(GridSpec{32, 18, 640, 360}, frames);
+  static Fixture fx1080 = make_fixture(GridSpec{32, 18, 1920, 1080}, frames);
+  const Fixture& fx = h == 360 ? fx360 : fx1080;
+  WarpSolver solver;
+  if (!solver.open(s).is_ok()) {
+    state.SkipWithError("open failed");
+    return;
+  }
+  double err = 0, iterations = 0;
+  long windows = 0, fallbacks = 0;
+  for (auto _ : state) {
+    solver.begin_scene();
+    for (int start = 0; start + 30 <= frames; start += 8) {
+      WindowReport rep;
+      solver.solve(fx.ptr.data() + static_cast<std::size_t>(start) * 2, 30, &rep);
+      solver.advance(8);
+      err = std::max(err, rep.error_px);
+      iterations += rep.iterations;
+      fallbacks += rep.fallback ? 1 : 0;
+      ++windows;
+    }
+  }
+  state.counters["error_px_max"] = err;
+  state.counters["iterations"] = iterations / std::max<long>(1, windows);
+  state.counters["fallbacks"] = static_cast<double>(fallbacks);
+}
+BENCHMARK(BM_SolveWindowCheck)
+    ->ArgNames({"h", "cold"})
+    ->ArgsProduct({{360, 1080}, {0, 1}})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1);
 
 // Kernel throughput: the matrix-free operator against the assembled
 // reference (Eigen sparse product), one window of both eyes.
