@@ -3,8 +3,12 @@
 //   VolumeSegmenter   vs ReferenceVolumeSegmenter (segmentation_ref.cpp)
 //   BoxDownscaler::run vs BoxDownscaler::run_reference
 //   BilinearUpscaler  vs upscale_bilinear
+//   box_mean          vs box_mean_reference
+//   DisparityMatcher::run vs DisparityMatcher::run_reference
+//   histogram_quantiles vs histogram_quantile_reference
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstring>
 #include <random>
 #include <vector>
@@ -102,7 +106,8 @@ TEST(AnalysisKernels, BoxDownscalerMatchesReference) {
 TEST(AnalysisKernels, BilinearUpscalerMatchesReference) {
   std::mt19937 rng(6);
   std::uniform_real_distribution<float> v(-10.0f, 10.0f);
-  const int sizes[][4] = {{160, 90, 320, 180}, {33, 17, 100, 61}, {1, 1, 8, 8}, {50, 40, 51, 41}};
+  const int sizes[][4] = {{160, 90, 320, 180}, {33, 17, 100, 61}, {1, 1, 8, 8}, {50, 40, 51, 41},
+                          {33, 17, 66, 34}, {2, 2, 4, 4}, {1, 3, 2, 6}, {7, 5, 14, 5}};
   for (const auto& sz : sizes) {
     PlaneF in, a, b;
     in.allocate(sz[0], sz[1]), a.allocate(sz[2], sz[3]), b.allocate(sz[2], sz[3]);
@@ -114,6 +119,67 @@ TEST(AnalysisKernels, BilinearUpscalerMatchesReference) {
       upscale_bilinear(in, scale, &b);
       EXPECT_EQ(std::memcmp(a.px.data(), b.px.data(), sizeof(float) * a.px.size()), 0) << sz[0] << "x" << sz[1];
     }
+  }
+}
+
+TEST(AnalysisKernels, DisparityMatcherMatchesReference) {
+  std::mt19937 rng(9);
+  std::uniform_int_distribution<int> u8(0, 255), shift(-5, 5), coin(0, 9);
+  // (w, h, range, radius): the analysis's coarse size, odd sizes, planes
+  // smaller than the window, other radii.
+  const int cases[][4] = {{160, 90, 6, 3}, {37, 23, 4, 3}, {9, 5, 2, 3}, {6, 2, 3, 3}, {50, 31, 5, 2}, {40, 20, 3, 1}};
+  for (const auto& c : cases) {
+    const int w = c[0], h = c[1];
+    Plane8 l, r;
+    l.allocate(w, h), r.allocate(w, h);
+    // Textured rectangles shifted between the eyes, plus noise and flat areas.
+    for (auto& p : l.px) p = static_cast<uint8_t>(coin(rng) < 5 ? 100 : u8(rng));
+    const int s = shift(rng);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) r.at(x, y) = coin(rng) == 0 ? static_cast<uint8_t>(u8(rng)) : l.at(std::clamp(x + s, 0, w - 1), y);
+    DisparityMatcher m;
+    m.open(w, h, c[2], c[3]);
+    PlaneF da, ca, db, cb;
+    da.allocate(w, h), ca.allocate(w, h), db.allocate(w, h), cb.allocate(w, h);
+    for (int rep = 0; rep < 2; ++rep) {  // twice: no state carried between frames
+      m.run(l, r, &da, &ca);
+      m.run_reference(l, r, &db, &cb);
+      EXPECT_EQ(std::memcmp(da.px.data(), db.px.data(), sizeof(float) * da.px.size()), 0) << w << "x" << h;
+      EXPECT_EQ(std::memcmp(ca.px.data(), cb.px.data(), sizeof(float) * ca.px.size()), 0) << w << "x" << h;
+    }
+  }
+}
+
+TEST(AnalysisKernels, BoxMeanMatchesReference) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> v(-1.0f, 1.0f);
+  std::uniform_int_distribution<int> coin(0, 9);
+  const int sizes[][2] = {{160, 90}, {320, 180}, {33, 17}, {5, 4}, {4, 7}, {2, 3}, {1, 1}};
+  for (const auto& sz : sizes) {
+    PlaneF in, tmp, a, b;
+    in.allocate(sz[0], sz[1]), tmp.allocate(sz[0], sz[1]), a.allocate(sz[0], sz[1]), b.allocate(sz[0], sz[1]);
+    // Signed zeros and repeated values too: the sums must start from the same 0.
+    for (auto& x : in.px) x = coin(rng) == 0 ? -0.0f : coin(rng) == 1 ? 0.0f : v(rng);
+    for (int r = 0; r <= 3; ++r) {
+      box_mean(in, r, &tmp, &a);
+      box_mean_reference(in, r, &tmp, &b);
+      EXPECT_EQ(std::memcmp(a.px.data(), b.px.data(), sizeof(float) * a.px.size()), 0) << sz[0] << "x" << sz[1] << " r " << r;
+    }
+  }
+}
+
+TEST(AnalysisKernels, HistogramQuantilesMatchReference) {
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<float> v(-0.1f, 1.1f);
+  std::uniform_int_distribution<int> coin(0, 3);
+  std::vector<uint32_t> hist(4 * kQuantileBins);
+  const double qs[] = {0.0, 0.3, 0.5, 0.95, 0.995, 1.0};
+  for (int count : {1, 3, 4, 7, 1000, 57600}) {
+    std::vector<float> values(count);
+    for (auto& x : values) x = coin(rng) == 0 ? 0.0f : v(rng);  // mostly one bin, as saliency is
+    float out[6];
+    histogram_quantiles(values.data(), count, qs, 6, hist.data(), out);
+    for (int k = 0; k < 6; ++k) EXPECT_EQ(out[k], histogram_quantile_reference(values.data(), count, qs[k])) << count << " q " << qs[k];
   }
 }
 

@@ -14,7 +14,6 @@ namespace sr {
 struct SignificanceAnalyzer::Impl {
   static constexpr int kColourBins = 1024;      // 4 luma x 16 x 16 chroma levels
   static constexpr int kEllipseSamples = 256;   // boundary points for distances
-  static constexpr int kSaliencyBins = 256;     // histogram for the percentiles
 
   AnalysisSettings s;
   bool opened = false;
@@ -85,7 +84,7 @@ struct SignificanceAnalyzer::Impl {
   void significant_content(Eye& e);
   void boundary_weights(const Eye& e, GridSignificance* out) const;
   void quad_objects(const Eye& e, int eye_index, GridSignificance* out);
-  float percentile(const float* values, int count, double q, int stride_values = 1);
+  float percentile(const float* values, int count, double q);
 };
 
 }  // namespace sr

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 
 namespace sr::analysis {
@@ -21,7 +22,6 @@ void BoxDownscaler::open(int src_w, int src_h, int dst_w, int dst_h) {
     y1_[j] = std::min(y1_[j], src_h);
   }
   acc_.assign(src_w, 0);
-  sums_.assign(dst_w, 0);
   recip_.assign(dst_w, 0);
   recip_used_ = -1;
   box_w_ = x1_[0] - x0_[0];
@@ -30,59 +30,104 @@ void BoxDownscaler::open(int src_w, int src_h, int dst_w, int dst_h) {
 }
 
 namespace {
-// Sums of boxes of K columns, boxes tiling the row from column 0.
-template <int K>
-void box_sums(const uint16_t* acc, int count, uint32_t* out) {
-  for (int i = 0; i < count; ++i) {
-    uint32_t s = 0;
-    for (int k = 0; k < K; ++k) s += acc[i * K + k];
-    out[i] = s;
+// Integer kernels with an AVX2 clone picked at run time (twice the lanes;
+// integers, so the same numbers as the baseline clone). The thread
+// sanitizer cannot run ifunc resolvers (segmentation.cpp), so TSan builds
+// (SR_NO_IFUNC) keep the default clone only.
+#ifdef SR_NO_IFUNC
+#define SR_KERNEL_CLONES
+#else
+#define SR_KERNEL_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+
+// acc = the sum of `rows` source rows, `step` rows apart, from `first`.
+SR_KERNEL_CLONES void sum_rows(const uint8_t* first, std::ptrdiff_t step, int rows, int w, uint16_t* __restrict acc) {
+  for (int x = 0; x < w; ++x) acc[x] = first[x];
+  for (int k = 1; k < rows; ++k) {
+    const uint8_t* r = first + k * step;
+    for (int x = 0; x < w; ++x) acc[x] = static_cast<uint16_t>(acc[x] + r[x]);
   }
+}
+
+// Boxes of K columns tiling the row from column 0, each rounded-divided as
+// (sum + add) * m >> shift (m and shift checked exact at open-time for every
+// possible sum, BoxDownscaler::run).
+template <int K>
+__attribute__((always_inline)) inline void box_divide_k(const uint16_t* __restrict acc, int count, uint32_t add,
+                                                        uint32_t m, int shift, uint8_t* __restrict out) {
+  for (int i = 0; i < count; ++i) {
+    uint32_t s = add;
+    for (int k = 0; k < K; ++k) s += acc[i * K + k];
+    out[i] = static_cast<uint8_t>((s * m) >> shift);
+  }
+}
+
+// false: no loop for this width (the caller takes the general path).
+SR_KERNEL_CLONES bool box_divide(const uint16_t* acc, int count, int box_w, uint32_t add, uint32_t m, int shift,
+                                 uint8_t* out) {
+  switch (box_w) {
+    case 1: box_divide_k<1>(acc, count, add, m, shift, out); return true;
+    case 2: box_divide_k<2>(acc, count, add, m, shift, out); return true;
+    case 3: box_divide_k<3>(acc, count, add, m, shift, out); return true;
+    case 4: box_divide_k<4>(acc, count, add, m, shift, out); return true;
+    case 5: box_divide_k<5>(acc, count, add, m, shift, out); return true;
+    case 6: box_divide_k<6>(acc, count, add, m, shift, out); return true;
+    case 8: box_divide_k<8>(acc, count, add, m, shift, out); return true;
+    default: return false;
+  }
+}
+
+// A 32-bit reciprocal for dividing every num in [0, num_max] by nn:
+// (num * m) >> shift == num / nn, checked for each num (so exact by
+// construction), with num_max * m < 2^32. false: none found.
+bool exact_reciprocal32(uint32_t nn, uint32_t num_max, uint32_t* m_out, int* shift_out) {
+  for (int shift = 0; shift < 32; ++shift) {
+    const uint64_t m = ((uint64_t{1} << shift) + nn - 1) / nn;
+    if (static_cast<uint64_t>(num_max) * m >= (uint64_t{1} << 32)) return false;
+    bool ok = true;
+    for (uint32_t num = 0; num <= num_max && ok; ++num) ok = ((num * m) >> shift) == num / nn;
+    if (ok) {
+      *m_out = static_cast<uint32_t>(m), *shift_out = shift;
+      return true;
+    }
+  }
+  return false;
 }
 }  // namespace
 
 void BoxDownscaler::run(const uint8_t* src, int src_stride, Plane8* dst) {
   uint16_t* acc = acc_.data();
-  uint32_t* sums = sums_.data();
   for (int j = 0; j < dst_h_; ++j) {
     const int rows = y1_[j] - y0_[j];
     const int stride = std::max(1, rows / 3);
     const uint8_t* r0 = src + static_cast<std::ptrdiff_t>(y0_[j]) * src_stride;
-    for (int x = 0; x < src_w_; ++x) acc[x] = r0[x];
-    int used = 1;
-    for (int y = y0_[j] + stride; y < y1_[j]; y += stride, ++used) {
-      const uint8_t* r = src + static_cast<std::ptrdiff_t>(y) * src_stride;
-      for (int x = 0; x < src_w_; ++x) acc[x] = static_cast<uint16_t>(acc[x] + r[x]);
-    }
-    switch (box_w_) {
-      case 1: for (int i = 0; i < dst_w_; ++i) sums[i] = acc[i]; break;
-      case 2: box_sums<2>(acc, dst_w_, sums); break;
-      case 3: box_sums<3>(acc, dst_w_, sums); break;
-      case 4: box_sums<4>(acc, dst_w_, sums); break;
-      case 5: box_sums<5>(acc, dst_w_, sums); break;
-      case 6: box_sums<6>(acc, dst_w_, sums); break;
-      case 8: box_sums<8>(acc, dst_w_, sums); break;
-      default:
-        for (int i = 0; i < dst_w_; ++i) {
-          uint32_t s = 0;
-          for (int x = x0_[i]; x < x1_[i]; ++x) s += acc[x];
-          sums[i] = s;
-        }
-    }
-    // (s + n/2) / n as (s + n/2) * ceil(2^40 / n) >> 40: exact while
-    // (s + n/2) * n < 2^40 (the error of the reciprocal stays below 1/n),
-    // which holds for n < 2^16 as s <= 255 n. Larger boxes divide.
+    const int used = (rows - 1) / stride + 1;  // rows y0, y0 + stride, ... below y1
+    sum_rows(r0, static_cast<std::ptrdiff_t>(stride) * src_stride, used, src_w_, acc);
+    // (s + n/2) / n by a multiply: a 32-bit reciprocal for uniform boxes
+    // (found once per number of rows), else ceil(2^40 / n) per column,
+    // exact while (s + n/2) * n < 2^40 (the error of the reciprocal stays
+    // below 1/n), which holds for n < 2^16 as s <= 255 n. Larger boxes divide.
     if (used != recip_used_) {
       for (int i = 0; i < dst_w_; ++i) {
         const uint64_t nn = static_cast<uint64_t>(used) * static_cast<uint64_t>(x1_[i] - x0_[i]);
         recip_[i] = nn < (1u << 16) ? ((uint64_t{1} << 40) + nn - 1) / nn : 0;
       }
+      uniform_ok_ = false;
+      if (box_w_ > 0 && static_cast<uint64_t>(used) * box_w_ < (1u << 16)) {
+        const uint32_t nn = static_cast<uint32_t>(used * box_w_);
+        uniform_ok_ = exact_reciprocal32(nn, 255 * nn + nn / 2, &recip32_, &shift32_);
+      }
       recip_used_ = used;
     }
     uint8_t* out = dst->row(j);
+    if (uniform_ok_ &&
+        box_divide(acc, dst_w_, box_w_, static_cast<uint32_t>(used * box_w_) / 2, recip32_, shift32_, out))
+      continue;
     for (int i = 0; i < dst_w_; ++i) {
+      uint32_t s = 0;
+      for (int x = x0_[i]; x < x1_[i]; ++x) s += acc[x];
       const uint32_t nn = static_cast<uint32_t>(used) * static_cast<uint32_t>(x1_[i] - x0_[i]);
-      const uint64_t num = sums[i] + nn / 2;
+      const uint64_t num = s + nn / 2;
       out[i] = static_cast<uint8_t>(recip_[i] != 0 ? (num * recip_[i]) >> 40 : num / nn);
     }
   }
@@ -143,7 +188,63 @@ void half_size(const Plane8& in, Plane8* out) {
   }
 }
 
+namespace {
+// The vertical pass of box_mean: a sum over the clamped window, divided by
+// its length (multiplied by the reciprocal), in the row order of the plain
+// version.
+void box_mean_vertical(const PlaneF& in, int r, PlaneF* tmp) {
+  const int w = in.width, h = in.height;
+  for (int y = 0; y < h; ++y) {
+    const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+    const float inv = 1.0f / static_cast<float>(y1 - y0 + 1);
+    float* t = tmp->row(y);
+    for (int x = 0; x < w; ++x) t[x] = 0;
+    for (int yy = y0; yy <= y1; ++yy) {
+      const float* s = in.row(yy);
+      for (int x = 0; x < w; ++x) t[x] += s[x];
+    }
+    for (int x = 0; x < w; ++x) t[x] *= inv;
+  }
+}
+
+// Interior columns [R, w - R) of the horizontal pass: the same additions in
+// the same order (from 0, left to right: 0 + v is not always v, -0.0), the
+// same division, as a fixed-length loop that vectorises across x.
+template <int R>
+void box_mean_interior(const float* t, int w, float* o) {
+  constexpr float kLen = 2 * R + 1;
+  for (int x = R; x < w - R; ++x) {
+    float s = 0;
+    for (int k = -R; k <= R; ++k) s += t[x + k];
+    o[x] = s / kLen;
+  }
+}
+}  // namespace
+
 void box_mean(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
+  const int w = in.width, h = in.height;
+  box_mean_vertical(in, r, tmp);
+  for (int y = 0; y < h; ++y) {
+    const float* t = tmp->row(y);
+    float* o = out->row(y);
+    auto edge = [&](int x) {
+      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+      float s = 0;
+      for (int xx = x0; xx <= x1; ++xx) s += t[xx];
+      o[x] = s / static_cast<float>(x1 - x0 + 1);
+    };
+    if ((r == 1 || r == 2) && w > 2 * r) {
+      for (int x = 0; x < r; ++x) edge(x);
+      if (r == 1) box_mean_interior<1>(t, w, o);
+      else box_mean_interior<2>(t, w, o);
+      for (int x = w - r; x < w; ++x) edge(x);
+    } else {
+      for (int x = 0; x < w; ++x) edge(x);
+    }
+  }
+}
+
+void box_mean_reference(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
   const int w = in.width, h = in.height;
   // Vertical then horizontal, each a sum over the clamped window divided by
   // its length; a direct sum (not a running one) so rounding never drifts
@@ -169,6 +270,46 @@ void box_mean(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
       o[x] = s / static_cast<float>(x1 - x0 + 1);
     }
   }
+}
+
+namespace {
+inline int quantile_bin(float v) { return std::clamp(static_cast<int>(v * kQuantileBins), 0, kQuantileBins - 1); }
+}  // namespace
+
+void histogram_quantiles(const float* values, int count, const double* q, int nq, uint32_t* h, float* out) {
+  std::fill(h, h + 4 * kQuantileBins, 0u);
+  int i = 0;
+  for (; i + 4 <= count; i += 4) {
+    ++h[quantile_bin(values[i])], ++h[kQuantileBins + quantile_bin(values[i + 1])];
+    ++h[2 * kQuantileBins + quantile_bin(values[i + 2])], ++h[3 * kQuantileBins + quantile_bin(values[i + 3])];
+  }
+  for (; i < count; ++i) ++h[quantile_bin(values[i])];
+  for (int b = 0; b < kQuantileBins; ++b)
+    h[b] += h[kQuantileBins + b] + h[2 * kQuantileBins + b] + h[3 * kQuantileBins + b];
+  for (int k = 0; k < nq; ++k) {
+    const double target = q[k] * count;
+    double acc = 0;
+    out[k] = 1.0f;
+    for (int b = 0; b < kQuantileBins; ++b) {
+      acc += h[b];
+      if (acc >= target) {
+        out[k] = static_cast<float>(b + 1) / kQuantileBins;
+        break;
+      }
+    }
+  }
+}
+
+float histogram_quantile_reference(const float* values, int count, double q) {
+  std::vector<uint32_t> hist(kQuantileBins, 0u);  // test only: allocates
+  for (int i = 0; i < count; ++i) ++hist[quantile_bin(values[i])];
+  const double target = q * count;
+  double acc = 0;
+  for (int b = 0; b < kQuantileBins; ++b) {
+    acc += hist[b];
+    if (acc >= target) return static_cast<float>(b + 1) / kQuantileBins;
+  }
+  return 1.0f;
 }
 
 void upscale_bilinear(const PlaneF& in, float scale, PlaneF* out) {
@@ -211,6 +352,16 @@ void BilinearUpscaler::open(int in_w, int in_h, int out_w, int out_h) {
     x0_[x] = std::min(static_cast<int>(sx), in_w - 1), x1_[x] = std::min(x0_[x] + 1, in_w - 1);
     tx_[x] = sx - static_cast<float>(x0_[x]);
   }
+  // Twice the width (the coarse -> analysis case): check that the tables
+  // are the regular pattern run() then assumes, bit for bit.
+  twice_ = out_w == 2 * in_w && in_w >= 2;
+  if (twice_) {
+    std::memcpy(&tx_odd_, &tx_[1], sizeof(float)), std::memcpy(&tx_even_, &tx_[2], sizeof(float));
+    for (int k = 0; k + 1 < in_w && twice_; ++k)
+      for (int x : {2 * k + 1, 2 * k + 2})
+        twice_ = twice_ && x0_[x] == k && x1_[x] == k + 1 &&
+                 std::memcmp(&tx_[x], x % 2 ? &tx_odd_ : &tx_even_, sizeof(float)) == 0;
+  }
 }
 
 void BilinearUpscaler::run(const PlaneF& in, float scale, PlaneF* out) const {
@@ -223,6 +374,25 @@ void BilinearUpscaler::run(const PlaneF& in, float scale, PlaneF* out) const {
     const float* b = in.row(y1_[y]);
     const float ty = ty_[y];
     float* o = out->row(y);
+    if (twice_) {
+      // Columns 2k + 1 and 2k + 2 both sit between input columns k and
+      // k + 1 (weights tx_odd_, tx_even_): contiguous loads instead of
+      // gathers, the same expressions.
+      const int in_w = w / 2;
+      for (int k = 0; k + 1 < in_w; ++k) {
+        const float a0 = a[k], a1 = a[k + 1], b0 = b[k], b1 = b[k + 1];
+        const float top_o = a0 + (a1 - a0) * tx_odd_, bottom_o = b0 + (b1 - b0) * tx_odd_;
+        const float top_e = a0 + (a1 - a0) * tx_even_, bottom_e = b0 + (b1 - b0) * tx_even_;
+        o[2 * k + 1] = (top_o + (bottom_o - top_o) * ty) * scale;
+        o[2 * k + 2] = (top_e + (bottom_e - top_e) * ty) * scale;
+      }
+      for (int x : {0, w - 1}) {
+        const float top = a[x0[x]] + (a[x1[x]] - a[x0[x]]) * tx[x];
+        const float bottom = b[x0[x]] + (b[x1[x]] - b[x0[x]]) * tx[x];
+        o[x] = (top + (bottom - top) * ty) * scale;
+      }
+      continue;
+    }
     for (int x = 0; x < w; ++x) {
       const float top = a[x0[x]] + (a[x1[x]] - a[x0[x]]) * tx[x];
       const float bottom = b[x0[x]] + (b[x1[x]] - b[x0[x]]) * tx[x];
@@ -309,7 +479,99 @@ void DisparityMatcher::open(int w, int h, int range, int radius) {
   best_d_.allocate(w, h);
 }
 
+// The costs of run_reference, in integers (exact in any order), computed
+// with running sums: the vertical window sum of a row is the previous row's
+// plus the entering row minus the leaving one; the horizontal one is a
+// fixed 7-tap sum in the interior (the clamped, rescaled windows at the
+// ends as before); the winner update is branch-free so it vectorises.
 void DisparityMatcher::run(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence) {
+  const int w = left.width, h = left.height, r = radius_;
+  constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
+  const int count = w * h;
+  std::fill(best_.px.begin(), best_.px.end(), kInf);
+  std::fill(sum_.px.begin(), sum_.px.end(), 0u);
+  std::fill(c_plus_.px.begin(), c_plus_.px.end(), kInf);
+  std::fill(c_minus_.px.begin(), c_minus_.px.end(), kInf);
+  std::fill(best_d_.px.begin(), best_d_.px.end(), static_cast<int16_t>(0));
+  const uint32_t full = static_cast<uint32_t>(2 * r + 1);
+  uint32_t* __restrict v = vsum_.px.data();  // one row: the vertical sums of the current row
+  for (int d = -range_; d <= range_; ++d) {
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* l = left.row(y);
+      const uint8_t* rr = right.row(y);
+      uint16_t* o = diff_.row(y);
+      const int xa = std::clamp(d, 0, w), xb = std::clamp(w + d, 0, w);
+      for (int x = 0; x < xa; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[0]));
+      for (int x = xa; x < xb; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[x - d]));
+      for (int x = xb; x < w; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[w - 1]));
+    }
+    for (int x = 0; x < w; ++x) v[x] = 0;
+    for (int yy = 0; yy < std::min(r, h); ++yy) {  // rows [0, r): row y + r enters at y
+      const uint16_t* s = diff_.row(yy);
+      for (int x = 0; x < w; ++x) v[x] += s[x];
+    }
+    uint32_t* __restrict cost = cost_.px.data();
+    for (int y = 0; y < h; ++y) {
+      // v: rows [max(0, y - r), min(h - 1, y + r)].
+      if (y + r < h) {
+        const uint16_t* s = diff_.row(y + r);
+        for (int x = 0; x < w; ++x) v[x] += s[x];
+      }
+      if (y - r - 1 >= 0) {
+        const uint16_t* s = diff_.row(y - r - 1);
+        for (int x = 0; x < w; ++x) v[x] -= s[x];
+      }
+      const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+      const uint32_t rows = static_cast<uint32_t>(y1 - y0 + 1);
+      uint32_t* c = cost + y * w;
+      auto edge = [&](int x) {
+        const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+        uint32_t run = 0;
+        for (int xx = x0; xx <= x1; ++xx) run += v[xx];
+        const uint32_t cols = static_cast<uint32_t>(x1 - x0 + 1);
+        c[x] = (rows == full && cols == full) ? run : run * (full * full) / (rows * cols);
+      };
+      const int lo = std::min(r, w), hi = std::max(lo, w - r);
+      for (int x = 0; x < lo; ++x) edge(x);
+      if (rows == full && r == 3) {
+        for (int x = lo; x < hi; ++x) c[x] = v[x - 3] + v[x - 2] + v[x - 1] + v[x] + v[x + 1] + v[x + 2] + v[x + 3];
+      } else {
+        for (int x = lo; x < hi; ++x) edge(x);
+      }
+      for (int x = hi; x < w; ++x) edge(x);
+    }
+    uint32_t* __restrict best = best_.px.data();
+    uint32_t* __restrict sum = sum_.px.data();
+    uint32_t* __restrict cm = c_minus_.px.data();
+    uint32_t* __restrict cp = c_plus_.px.data();
+    int16_t* __restrict bd = best_d_.px.data();
+    const uint32_t* __restrict prev = prev_cost_.px.data();
+    const bool first = d == -range_;
+    const int16_t dd = static_cast<int16_t>(d), dm1 = static_cast<int16_t>(d - 1);
+    for (int i = 0; i < count; ++i) {
+      const uint32_t ci = cost[i];
+      sum[i] += ci;
+      const bool lt = ci < best[i];
+      cm[i] = lt ? (first ? kInf : prev[i]) : cm[i];
+      cp[i] = lt ? kInf : (bd[i] == dm1 ? ci : cp[i]);
+      best[i] = lt ? ci : best[i];
+      bd[i] = lt ? dd : bd[i];
+    }
+    std::swap(cost_, prev_cost_);
+  }
+  const double candidates = 2.0 * range_ + 1.0;
+  const double floor = 4.0 * (2 * r + 1) * (2 * r + 1);
+  for (int i = 0; i < count; ++i) {
+    const double b = best_.px[i];
+    double off = 0;
+    if (c_minus_.px[i] != kInf && c_plus_.px[i] != kInf) off = parabola_offset(c_minus_.px[i], b, c_plus_.px[i]);
+    disparity->px[i] = static_cast<float>(best_d_.px[i] + off);
+    const double mean = static_cast<double>(sum_.px[i]) / candidates;
+    confidence->px[i] = static_cast<float>(std::clamp((mean - b) / std::max(mean, floor), 0.0, 1.0));
+  }
+}
+
+void DisparityMatcher::run_reference(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence) {
   const int w = left.width, h = left.height, r = radius_;
   constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
   std::fill(best_.px.begin(), best_.px.end(), kInf);

@@ -38,8 +38,9 @@ using PlaneF = Plane<float>;
 class BoxDownscaler {
  public:
   void open(int src_w, int src_h, int dst_w, int dst_h);
-  // Fast: boxes of one width summed with a fixed-length loop, the rounding
-  // division by a multiply with an exact 40-bit reciprocal.
+  // Fast: boxes of one width summed by a fixed-length loop, the rounding
+  // division by a multiply with a 32-bit reciprocal checked exact for every
+  // possible sum (else an exact 40-bit one).
   void run(const uint8_t* src, int src_stride, Plane8* dst);
   // Plain version of run(), the same bytes (tests/test_analysis_kernels.cpp).
   void run_reference(const uint8_t* src, int src_stride, Plane8* dst);
@@ -49,9 +50,11 @@ class BoxDownscaler {
   int box_w_ = 0;  // > 0: every box is box_w_ columns wide and boxes tile the row from 0
   std::vector<int> x0_, x1_, y0_, y1_;
   std::vector<uint16_t> acc_;
-  std::vector<uint32_t> sums_;
   std::vector<uint64_t> recip_;  // per output column, for recip_used_ rows per box
   int recip_used_ = -1;
+  bool uniform_ok_ = false;      // recip32_, shift32_ divide exactly by recip_used_ * box_w_
+  uint32_t recip32_ = 0;
+  int shift32_ = 0;
 };
 
 // [1 2 1] x [1 2 1] / 16 blur, edges replicated. `tmp` is scratch of the
@@ -61,6 +64,21 @@ void blur121(const Plane8& in, Plane8* tmp, Plane8* out);
 void half_size(const Plane8& in, Plane8* out);
 // Box mean over a (2r+1)^2 window, edges clamped (the window shrinks).
 void box_mean(const PlaneF& in, int radius, PlaneF* tmp, PlaneF* out);
+// Box mean over a (2r+1)^2 window, edges clamped (the window shrinks).
+// The plain version; box_mean above gives the same bits faster (interior
+// columns of r = 1 and 2 by a fixed-length sum).
+void box_mean_reference(const PlaneF& in, int radius, PlaneF* tmp, PlaneF* out);
+
+// Quantiles of values in [0, 1] through a histogram of kQuantileBins bins:
+// for each q[k], the upper edge of the first bin whose cumulative count
+// reaches q[k] * count. One pass over the values for all nq quantiles.
+// hist: scratch of 4 * kQuantileBins (four interleaved histograms, so the
+// increments of a repeated bin do not wait on each other).
+inline constexpr int kQuantileBins = 256;
+void histogram_quantiles(const float* values, int count, const double* q, int nq, uint32_t* hist, float* out);
+// The plain version, one quantile per pass.
+float histogram_quantile_reference(const float* values, int count, double q);
+
 // Bilinear upscale of `in` to out's size (pixel centres aligned), times `scale`.
 // The plain version; BilinearUpscaler gives the same bits faster.
 void upscale_bilinear(const PlaneF& in, float scale, PlaneF* out);
@@ -76,6 +94,8 @@ class BilinearUpscaler {
  private:
   std::vector<int32_t> x0_, x1_, y0_, y1_;
   std::vector<float> tx_, ty_;
+  bool twice_ = false;  // out_w == 2 in_w and the tables follow the regular 2x pattern
+  float tx_odd_ = 0, tx_even_ = 0;
 };
 
 // Global translation between two frames of one eye (coarse luma): the shift g
@@ -101,7 +121,10 @@ class GlobalMotion {
 class DisparityMatcher {
  public:
   void open(int w, int h, int range, int radius);
+  // Fast: running window sums, branch-free winner update.
   void run(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence);
+  // Plain version of run(), the same bits (tests/test_analysis_kernels.cpp).
+  void run_reference(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence);
   int range() const { return range_; }
 
  private:

@@ -14,13 +14,6 @@ namespace {
 constexpr int kWeightBins = 4096;
 constexpr int32_t kNoCandidate = std::numeric_limits<int32_t>::max();
 
-// std::lround of a float without the libm call: v - trunc(v) is exact.
-inline int round_half_away(float v) {
-  const int t = static_cast<int>(v);
-  const float f = v - static_cast<float>(t);
-  return t + (f >= 0.5f ? 1 : f <= -0.5f ? -1 : 0);
-}
-
 inline uint64_t pack(int a, int b) { return static_cast<uint32_t>(a) | static_cast<uint64_t>(static_cast<uint32_t>(b)) << 32; }
 
 // The colour distance of VolumeSegmenter::dist over a run of pixels, in a
@@ -43,6 +36,44 @@ SR_ROW_DIST_CLONES void row_dist(const uint8_t* const a[kFeatures], int ia, cons
     out[k] = lq * std::abs(a0[k] - b0[k]) + 4 * (std::abs(a1[k] - b1[k]) + std::abs(a2[k] - b2[k])) +
              sq * std::abs(a3[k] - b3[k]);
 }
+
+// The stereo edge of each pixel of a left row: the best of the right pixels
+// xr0 - 1, xr0, xr0 + 1 (xr0 = x - d rounded half away from zero, as
+// std::lround; v - trunc(v) is exact, so no libm call) that lie
+// in the row, the first of equal distances winning, as the plain loop of
+// segmentation_ref.cpp. The right row's features are packed one pixel per
+// 32-bit word (Y | U << 8 | V << 16 | S << 24) so the three candidates are
+// 32-bit gathers, which vectorise; byte gathers do not. best_x: -1 when no
+// candidate lies in the row.
+// (__restrict: the scratch rows are distinct buffers; without it the gathers
+// could alias the stores and GCC keeps the loop scalar.)
+SR_ROW_DIST_CLONES void stereo_row(const uint8_t* const a[kFeatures], int ia, const uint32_t* __restrict packed_right,
+                                   const float* __restrict disparity, int w, int lq, int sq, int32_t* __restrict xr0,
+                                   int32_t* __restrict best_w, int32_t* __restrict best_x) {
+  const uint8_t *a0 = a[0] + ia, *a1 = a[1] + ia, *a2 = a[2] + ia, *a3 = a[3] + ia;
+  for (int x = 0; x < w; ++x) {
+    const float v = static_cast<float>(x) - disparity[x];
+    const int t = static_cast<int>(v);
+    const float fr = v - static_cast<float>(t);
+    xr0[x] = t + static_cast<int>(fr >= 0.5f) - static_cast<int>(fr <= -0.5f);
+    best_w[x] = 0, best_x[x] = -1;
+  }
+  // One pass per candidate, each a branch-free loop (selects, not jumps).
+  for (int c = -1; c <= 1; ++c)
+    for (int x = 0; x < w; ++x) {
+      const int xr = xr0[x] + c;
+      const bool in = static_cast<unsigned>(xr) < static_cast<unsigned>(w);
+      // Word 0 when !in (masked, not selected: GCC then gathers).
+      const uint32_t q = packed_right[xr & -static_cast<int>(in)];
+      const int32_t d = lq * std::abs(a0[x] - static_cast<int>(q & 255u)) +
+                        4 * (std::abs(a1[x] - static_cast<int>((q >> 8) & 255u)) +
+                             std::abs(a2[x] - static_cast<int>((q >> 16) & 255u))) +
+                        sq * std::abs(a3[x] - static_cast<int>(q >> 24));
+      const bool take = in & ((best_x[x] < 0) | (d < best_w[x]));
+      best_w[x] = take ? d : best_w[x];
+      best_x[x] = take ? xr : best_x[x];
+    }
+}
 }  // namespace
 
 void VolumeSegmenter::open(const SegmenterSettings& settings) {
@@ -56,7 +87,7 @@ void VolumeSegmenter::open(const SegmenterSettings& settings) {
   cur_size_.assign(nodes, 0), int_.assign(nodes, 0), int_prev_.assign(nodes, 0);
   w_right_.assign(pixels, -1), w_down_.assign(pixels, -1), w_time_.assign(pixels, -1), to_time_.assign(pixels, 0);
   w_stereo_.assign(n_, -1), to_stereo_.assign(n_, 0);
-  best_w_.assign(s_.width, 0), best_j_.assign(s_.width, 0);
+  best_w_.assign(s_.width, 0), best_j_.assign(s_.width, 0), packed_.assign(s_.width, 0), xr0_.assign(s_.width, 0);
   const std::size_t edges = static_cast<std::size_t>(n_) * (s_.stereo ? 7 : 3);
   sorted_.assign(edges, 0);
   bucket_.assign(kWeightBins + 1, 0);
@@ -163,18 +194,22 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
   // (the disparity comes from a half-resolution matcher, so +-1 px).
   const bool stereo = eyes_ == 2 && disparity != nullptr;
   if (stereo) {
-    for (int y = 0; y < h; ++y)
+    int32_t* bw = best_w_.data();
+    int32_t* bx = best_j_.data();
+    uint32_t* pr = packed_.data();
+    for (int y = 0; y < h; ++y) {
+      const uint8_t *r0 = f[1][0] + y * w, *r1 = f[1][1] + y * w, *r2 = f[1][2] + y * w, *r3 = f[1][3] + y * w;
+      for (int x = 0; x < w; ++x)
+        pr[x] = static_cast<uint32_t>(r0[x]) | static_cast<uint32_t>(r1[x]) << 8 | static_cast<uint32_t>(r2[x]) << 16 |
+                static_cast<uint32_t>(r3[x]) << 24;
+      stereo_row(f[0], y * w, pr, disparity->px.data() + y * w, w, lq, sq, xr0_.data(), bw, bx);
+      int32_t* ws = w_stereo_.data() + y * w;
+      int32_t* ts = to_stereo_.data() + y * w;
       for (int x = 0; x < w; ++x) {
-        const int i = y * w + x;
-        const int xr0 = round_half_away(static_cast<float>(x) - disparity->px[i]);
-        int best = -1, bw = 0;
-        for (int xr = std::max(0, xr0 - 1); xr <= std::min(w - 1, xr0 + 1); ++xr) {
-          const int d = dist(f[0], i, f[1], y * w + xr);
-          if (best < 0 || d < bw) best = y * w + xr, bw = d;
-        }
-        w_stereo_[i] = best >= 0 ? std::min(bw, kMaxW) : -1;
-        to_stereo_[i] = n + best;
+        ws[x] = bx[x] >= 0 ? std::min(bw[x], kMaxW) : -1;
+        ts[x] = n + y * w + bx[x];
       }
+    }
   }
   // Temporal edges to the previous frame's objects (anchors), along the
   // global motion, the best of five candidates (objects move on their own
@@ -298,7 +333,11 @@ void VolumeSegmenter::run(const Plane8* const left[kFeatures], const Plane8* con
         __builtin_prefetch(&parent_[sorted[i + 16] & 0xffffffffu]);
         __builtin_prefetch(&parent_[sorted[i + 16] >> 32]);
       }
-      const int ra = find(static_cast<int>(sorted[i] & 0xffffffffu)), rb = find(static_cast<int>(sorted[i] >> 32));
+      const int na = static_cast<int>(sorted[i] & 0xffffffffu), nb = static_cast<int>(sorted[i] >> 32);
+      // One parent: one component (most edges inside flat areas), no walk.
+      // Only the walks change (path halving); the sets and roots do not.
+      if (parent_[na] == parent_[nb]) continue;
+      const int ra = find(na), rb = find(nb);
       if (ra == rb) continue;
       if (nd[ra].anchor >= 0 && nd[rb].anchor >= 0) continue;  // two objects of the past stay apart
       if (wt <= nd[ra].thr && wt <= nd[rb].thr) unite(ra, rb, static_cast<uint16_t>(b), false);
@@ -314,7 +353,14 @@ void VolumeSegmenter::run(const Plane8* const left[kFeatures], const Plane8* con
   const int min_size = s_.min_size;
   const int nodes = pixels + anchors;
   uint8_t* small = small_.data();
-  for (int i = 0; i < nodes; ++i) small[i] = cur_size_[find(i)] < min_size;
+  // Every node then points at its root (full compression: the sets and
+  // roots are unchanged), so the lookups below and in the compact pass are
+  // short.
+  for (int i = 0; i < nodes; ++i) {
+    const int r = find(i);
+    parent_[i] = r;
+    small[i] = cur_size_[r] < min_size;
+  }
   for (int i = 0; i < E; ++i) {
     const int a = static_cast<int>(sorted[i] & 0xffffffffu), b = static_cast<int>(sorted[i] >> 32);
     if (!small[a] && !small[b]) continue;
@@ -404,19 +450,42 @@ void VolumeSegmenter::merge_enclosed(const PlaneF* disparity, const uint8_t* con
   // second vote pass and merge_shading only look at those).
   int32_t* pairs = pairs_.data();
   int np = 0;
-  for (int e = 0; e < eyes_; ++e)
+  // The sums of a run of pixels of one region stay in registers: the
+  // disparity sum (float into double: order matters) continues the stored
+  // one in the same order; the colour sums are integers, exact in any
+  // grouping.
+  int cur = -1;
+  double dsum = 0;
+  int64_t cy = 0, cu = 0, cv = 0, cs = 0;
+  int32_t dcnt = 0, scnt = 0;
+  auto flush = [&]() {
+    if (cur < 0) return;
+    dsum_[cur] = dsum, dcount_[cur] += dcnt, scount_[cur] += scnt;
+    sy_[cur] += static_cast<double>(cy), su_[cur] += static_cast<double>(cu), sv_[cur] += static_cast<double>(cv),
+        ss_[cur] += static_cast<double>(cs);
+  };
+  for (int e = 0; e < eyes_; ++e) {
+    const bool with_disp = e == 0 && disparity;
+    const float* disp = with_disp ? disparity->px.data() : nullptr;
+    const uint8_t *f0 = f[e][0], *f1 = f[e][1], *f2 = f[e][2], *f3 = f[e][3];
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const int i = e * n + y * w + x;
         const int r = comp[i];
         const int pi = y * w + x;
+        if (r != cur) {
+          flush();
+          cur = r, dsum = dsum_[r], dcnt = 0, scnt = 0, cy = cu = cv = cs = 0;
+        }
         if (x == 0 || y == 0 || x == w - 1 || y == h - 1) ++boundary_[r];
-        if (e == 0 && disparity) dsum_[r] += disparity->px[pi], ++dcount_[r];
-        sy_[r] += f[e][0][pi], su_[r] += f[e][1][pi] - 128, sv_[r] += f[e][2][pi] - 128, ss_[r] += f[e][3][pi];
-        ++scount_[r];
+        if (with_disp) dsum += disp[pi], ++dcnt;
+        cy += f0[pi], cu += f1[pi] - 128, cv += f2[pi] - 128, cs += f3[pi];
+        ++scnt;
         if (x + 1 < w && comp[i + 1] != r) vote(r, comp[i + 1]), vote(comp[i + 1], r), pairs[np++] = r, pairs[np++] = comp[i + 1];
         if (y + 1 < h && comp[i + w] != r) vote(r, comp[i + w]), vote(comp[i + w], r), pairs[np++] = r, pairs[np++] = comp[i + w];
       }
+  }
+  flush();
   pairs_used_ = np;
   for (int k = 0; k < np; k += 2) {
     const int r = pairs[k], q = pairs[k + 1];

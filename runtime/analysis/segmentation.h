@@ -115,6 +115,8 @@ class VolumeSegmenter {
   std::vector<int32_t> w_right_, w_down_, w_stereo_, w_time_;  // -1: no edge
   std::vector<int32_t> to_stereo_, to_time_;                   // the other end (node)
   std::vector<int32_t> best_w_, best_j_;                       // row scratch of the candidate search
+  std::vector<uint32_t> packed_;                               // row scratch: right-eye features, one word per pixel
+  std::vector<int32_t> xr0_;                                   // row scratch: x - d, rounded
   std::vector<uint64_t> sorted_;
   std::vector<int32_t> bucket_, hist_;  // hist_: four interleaved histograms (absent edges count in bin 0)
   std::vector<uint8_t> small_;  // per node: its FH component is below min_size

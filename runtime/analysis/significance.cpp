@@ -215,7 +215,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   hist_n.assign(kColourBins, 0), hist_y.assign(kColourBins, 0), hist_u.assign(kColourBins, 0),
       hist_v.assign(kColourBins, 0);
   occupied.assign(kColourBins, 0), bin_contrast.assign(kColourBins, 0);
-  value_hist.assign(4 * kSaliencyBins, 0);
+  value_hist.assign(4 * analysis::kQuantileBins, 0);
 
   analysis::SegmenterSettings ss;
   ss.width = aw, ss.height = ah, ss.stereo = eyes == 2;
@@ -270,28 +270,10 @@ void SignificanceAnalyzer::Impl::prepare_eye(const Image420& img, Eye& e) {
   analysis::half_size(e.y, &e.coarse);
 }
 
-float SignificanceAnalyzer::Impl::percentile(const float* values, int count, double q, int) {
-  // Values in [0, 1]; 256 bins, the bin's upper edge.
-  // Most values share a bin (saliency is mostly 0): four interleaved
-  // histograms keep the increments from waiting on each other.
-  std::fill(value_hist.begin(), value_hist.end(), 0u);
-  uint32_t* h = value_hist.data();
-  auto bin = [&](float v) { return std::clamp(static_cast<int>(v * kSaliencyBins), 0, kSaliencyBins - 1); };
-  int i = 0;
-  for (; i + 4 <= count; i += 4) {
-    ++h[bin(values[i])], ++h[kSaliencyBins + bin(values[i + 1])];
-    ++h[2 * kSaliencyBins + bin(values[i + 2])], ++h[3 * kSaliencyBins + bin(values[i + 3])];
-  }
-  for (; i < count; ++i) ++h[bin(values[i])];
-  for (int b = 0; b < kSaliencyBins; ++b)
-    h[b] += h[kSaliencyBins + b] + h[2 * kSaliencyBins + b] + h[3 * kSaliencyBins + b];
-  const double target = q * count;
-  double acc = 0;
-  for (int b = 0; b < kSaliencyBins; ++b) {
-    acc += value_hist[b];
-    if (acc >= target) return static_cast<float>(b + 1) / kSaliencyBins;
-  }
-  return 1.0f;
+float SignificanceAnalyzer::Impl::percentile(const float* values, int count, double q) {
+  float out;
+  analysis::histogram_quantiles(values, count, &q, 1, value_hist.data(), &out);
+  return out;
 }
 
 // Colour cue: global contrast of each colour against the whole frame
@@ -388,8 +370,12 @@ void SignificanceAnalyzer::Impl::depth_cue(const PlaneF& disp, const PlaneF& con
   const int count = cw * ch;
   const float R = static_cast<float>(matcher.range());
   for (int i = 0; i < count; ++i) tmpc.px[i] = (disp.px[i] + R) / (2 * R);  // -> [0, 1]
-  const float lo = percentile(tmpc.px.data(), count, 0.30) * 2 * R - R;
-  const float hi = percentile(tmpc.px.data(), count, 0.995) * 2 * R - R;
+  // Both quantiles from one histogram.
+  const double q[2] = {0.30, 0.995};
+  float p[2];
+  analysis::histogram_quantiles(tmpc.px.data(), count, q, 2, value_hist.data(), p);
+  const float lo = p[0] * 2 * R - R;
+  const float hi = p[1] * 2 * R - R;
   const float spread = std::max(hi - lo, 1.5f);
   for (int i = 0; i < count; ++i) {
     const float c = std::clamp(conf.px[i] * 4.0f, 0.0f, 1.0f);
@@ -429,13 +415,24 @@ void SignificanceAnalyzer::Impl::object_significance() {
   std::fill(frame_sal.begin(), frame_sal.begin() + M, 0.0);
   std::fill(frame_pix[0].begin(), frame_pix[0].begin() + M, 0);
   std::fill(frame_pix[1].begin(), frame_pix[1].begin() + M, 0);
+  // The sum of a run of pixels with one label stays in a register (the
+  // same additions in the same order as frame_sal[lab[i]] += S[i], without
+  // a store and reload per pixel).
   for (int e = 0; e < eyes; ++e) {
     const int32_t* lab = segmenter.labels(e);
     const float* S = eye[e].saliency.px.data();
+    int32_t* pix = frame_pix[e].data();
+    int cur = lab[0], run = 0;
+    double acc = frame_sal[cur];
     for (int i = 0; i < n; ++i) {
-      frame_sal[lab[i]] += S[i];
-      ++frame_pix[e][lab[i]];
+      if (lab[i] != cur) {
+        frame_sal[cur] = acc, pix[cur] += run;
+        cur = lab[i], acc = frame_sal[cur], run = 0;
+      }
+      acc += S[i];
+      ++run;
     }
+    frame_sal[cur] = acc, pix[cur] += run;
   }
   const double mem = s.significance_memory;
   for (int c = 0; c < M; ++c) {
@@ -690,9 +687,10 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
   }
   float spread = 0;
   for (int e = 0; e < eyes; ++e) {
-    const float p95 = percentile(eye[e].saliency.px.data(), n, 0.95);
-    const float p50 = percentile(eye[e].saliency.px.data(), n, 0.50);
-    spread = std::max(spread, p95 - p50);
+    const double q[2] = {0.95, 0.50};
+    float p[2];  // p95, p50 from one histogram
+    analysis::histogram_quantiles(eye[e].saliency.px.data(), n, q, 2, value_hist.data(), p);
+    spread = std::max(spread, p[0] - p[1]);
   }
   st.uniform = spread < s.uniform_spread;
   st.filled = static_cast<double>(filled) >= s.filled_fraction * eyes * n;
