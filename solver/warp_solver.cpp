@@ -1103,6 +1103,28 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
 // windows; without one, and at the last frame, the curve is clamped (the end
 // point interpolates). Eliminated vertices keep their values. Convex weights
 // keep clamped boundaries on the right side of the crop edge.
+// No vertical disparity (clarification 6, issue 8's goal): corresponding
+// points of a rectified pair lie on one row, at x and x - d. y is shared by
+// the eyes per vertex, but a row whose y varies along x still maps the two
+// points to different heights (measured up to 1 px on synthetic clips and
+// 3.8 px on real ones). Every emitted row therefore gets one y per frame,
+// the mean of its solved y (a fixed summation order): then the output height
+// of a point depends on its source height only, and the added vertical
+// disparity is exactly 0. The solved u_ keeps the variation (the check
+// against the converged solution compares u_); folds and coverage are
+// checked on the emitted, levelled positions. For a wider target the
+// floating top and bottom rows become straight lines, as the crop's edges
+// are.
+void WarpSolver::level_rows() {
+  for (int f = 0; f < frames_; ++f)
+    for (int r = 0; r < nr_; ++r) {
+      double sum = 0;
+      for (int c = 0; c < nc_; ++c) sum += post_[y_index(f, r * nc_ + c)];
+      const double mean = sum / nc_;
+      for (int c = 0; c < nc_; ++c) post_[y_index(f, r * nc_ + c)] = mean;
+    }
+}
+
 void WarpSolver::smooth_and_snap() {
   const int ev = eyes_ * nv_;
   auto smooth = [&](int i, int step, int f, double anchor) {
@@ -1118,6 +1140,7 @@ void WarpSolver::smooth_and_snap() {
       for (int v = 0; v < nv_; ++v) smooth(x_index(f, e, v), ev, f, anchor_x_[static_cast<std::size_t>(e) * nv_ + v]);
     for (int v = 0; v < nv_; ++v) smooth(y_index(f, v), nv_, f, anchor_y_[v]);
   }
+  level_rows();
   if (s_.mode == WarpSolverSettings::Mode::kFixed) return;
   for (int f = 0; f < frames_; ++f) {
     if (horizontal_) {

@@ -177,6 +177,7 @@ class WarpSolver {
   void apply_masked(const double* u, double* out) const;
   int enforce_coverage(const GridSignificance* const* sig, int* content_clamps);
   int find_folds();
+  void level_rows();
   void smooth_and_snap();
   void place_fixed_crops(const GridSignificance* const* sig);
   void make_fallback(const char* reason, WindowReport* report);

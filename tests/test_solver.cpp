@@ -393,7 +393,10 @@ TEST(Solver, BoundariesFloatClearlyAtTheDefaultScale) {
     });
     for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << r.fallback_reason;
     EXPECT_GE(float_min, 40.0) << (at_left ? "left" : "right");
-    EXPECT_LE(worst_aspect, 0.02) << (at_left ? "left" : "right");
+    // 1.7 % before the emitted rows were levelled (no vertical disparity);
+    // the levelled rows cost the object a little of its vertical freedom
+    // (2.1-2.3 % measured).
+    EXPECT_LE(worst_aspect, 0.025) << (at_left ? "left" : "right");
   }
 }
 
@@ -611,8 +614,14 @@ TEST(Solver, CoverageNoFoldAndLevelRowsOnEveryFrame) {
       expect_covered_and_unfolded(right, s.target_width, s.target_height);
       EXPECT_EQ(left.crop.x, 0);
       EXPECT_EQ(left.crop.width, s.target_width);
-      // Clarification 6: corresponding rows at equal y (no vertical disparity).
-      for (std::size_t i = 0; i < left.output.size(); ++i) EXPECT_NEAR(left.output[i].y, right.output[i].y, 0.25);
+      // Clarification 6: corresponding rows at equal y (no vertical disparity),
+      // and level: one y per row, so a point's output height does not depend
+      // on its x (its disparity).
+      for (std::size_t i = 0; i < left.output.size(); ++i) EXPECT_EQ(left.output[i].y, right.output[i].y);
+      for (int r = 0; r <= left.rows; ++r)
+        for (int c = 1; c <= left.cols; ++c)
+          ASSERT_EQ(left.output[left.vertex_index(c, r)].y, left.output[left.vertex_index(0, r)].y)
+              << "seed " << seed << " row " << r << " column " << c;
     });
     for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << "seed " << seed << " " << r.fallback_reason;
   }
