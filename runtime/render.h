@@ -18,8 +18,8 @@
 //
 // Two implementations of exactly this algorithm: render_mesh_reference, the
 // plain one (a per-pixel loop, kept obviously correct), and render_mesh, the
-// fast one (span walking and a row stream, AVX2 when the CPU has it; held
-// as a Renderer in the frame loop), which gives the same bits
+// fast one (span walking and a row stream, AVX-512 or AVX2 when the CPU has
+// it; held as a Renderer in the frame loop), which gives the same bits
 // (tests/test_render_fast.cpp compares them on random meshes and images).
 // Both are deterministic and reentrant; the reference and Renderer::render
 // never allocate. Different eyes may render on different threads.
@@ -56,9 +56,11 @@ void render_mesh(const Image420& source, Size source_display, const WarpMesh& me
 // The renderer of one eye as a pipeline stage: sizes checked and scratch
 // allocated once at open(), nothing allocated per frame. The prefilter needs
 // no prefiltered planes (the box weights are computed per sample from the
-// source itself); the scratch is the fast path's row stream, 7 int32 per
-// sample of one luma and one chroma row (61 KB for 1440 px). Not thread
-// safe per object; hold one per eye.
+// source itself); the scratch is the fast path's row stream, 4 int32 per
+// sample of one luma and one chroma row (35 KB for 1440 px), and with the
+// AVX-512 kernels 64 bytes per source row of each plane for the edge
+// columns (138 KB for 1080 rows). Not thread safe per object; hold one per
+// eye.
 class Renderer {
  public:
   // Stored sizes (pixels) of the source eye and of the output eye.

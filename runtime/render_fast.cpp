@@ -16,25 +16,28 @@
 //   batch's spans in drawing order and writes, per covered sample, its box
 //   edges (int32, 1/65536 source samples, stepped by the triangle's slopes:
 //   the same integers the reference computes in int64, as a per-triangle
-//   range check guarantees) and its filter parameters into row arrays, a
-//   later triangle overwriting an earlier one exactly as its drawing would.
-//   Stage B then filters the whole row in groups of 8 samples with AVX2,
-//   every lane with its own parameters: no per-span start-up, no partial
-//   group per span. A box of at most 4 x 4 taps (shrink <= 3) is filtered
-//   by the vector code: when the 4 lanes of each half start within 12
+//   range check guarantees) and its filter parameters (x and y packed in
+//   one int32 each) into row arrays, a later triangle overwriting an
+//   earlier one exactly as its drawing would. Stage B then filters the
+//   whole row in groups of 8 (AVX2) or 16 (AVX-512) samples, every lane
+//   with its own parameters: no per-span start-up, no partial group per
+//   span. A box of at most 4 x 4 taps (shrink <= 3) is filtered by the
+//   vector code: when the 4 lanes of each 128-bit part start within 12
 //   source bytes and one row of each other (a near-axis-aligned warp),
-//   each box row is one 16-byte load per half spread to the lanes by
+//   each box row is one 16-byte load per part spread to the lanes by
 //   vpshufb, and lanes starting a row lower take their weights a row later;
 //   otherwise a 32-bit gather per box row fetches each lane's 4 taps. The
 //   weights are sample_box's integers (vpmulhrsw computes its rounding
-//   exactly, see AxisFilter::recip). Groups whose taps must be clamped at
-//   the left or right edge, and triangles beyond the vector limits, use
-//   sample_box itself. The U and V planes share coordinates and weights.
+//   exactly, see AxisFilter::recip). Boxes past the left or right edge read
+//   their clamped taps from per-row aprons (AVX-512), or use sample_box
+//   (AVX2); triangles beyond the vector limits use sample_box. The U and V
+//   planes share coordinates and weights.
 //
-// * Dispatch: AVX2 when the CPU has it (function-level target attribute,
-//   so the rest of the project keeps the baseline ISA), else the portable
-//   path (the same batches, spans filtered by sample_box); both give the
-//   same bits by construction, and a test checks it.
+// * Dispatch: AVX-512 (F, VL, BW, DQ) or AVX2 when the CPU has it
+//   (function-level target attributes, so the rest of the project keeps
+//   the baseline ISA), else the portable path (the same batches, spans
+//   filtered by sample_box); all give the same bits by construction, and
+//   the tests check each against the reference.
 #include <immintrin.h>
 
 #include <algorithm>
@@ -93,9 +96,9 @@ struct SpanWalker {
   // Row k (called for k = box.k0, box.k0 + 1, ... in turn): the regular
   // span [*lo, *hi] (empty when lo > hi), and whether the special last
   // column is covered too.
-  void row(int k, int64_t* lo, int64_t* hi, bool* special) {
-    const int64_t py = g->test_coordinate(k, g->luma_height);
+  inline __attribute__((always_inline)) void row(int k, int64_t* lo, int64_t* hi, bool* special) {
     if (k == box.k0 || (odd_rows && k == g->height - 1)) {
+      const int64_t py = g->test_coordinate(k, g->luma_height);
       for (int j = 0; j < 3; ++j) {
         n[j] = e.row_value(*t, j, py) - e.dy[j] * offset;
         if (d[j] != 0) {
@@ -125,6 +128,7 @@ struct SpanWalker {
     *hi = outside ? l - 1 : h;
     *special = false;
     if (special_col) {  // tested directly, as the reference does
+      const int64_t py = g->test_coordinate(k, g->luma_height);
       bool in = true;
       for (int j = 0; j < 3; ++j) in = in && e.row_value(*t, j, py) - e.dy[j] * special_px >= 0;
       *special = in;
@@ -135,7 +139,30 @@ struct SpanWalker {
 struct PlaneSource {
   const uint8_t* base;
   int stride, width, height;
+  // Per row, kApron bytes: the plane's first 16 columns preceded by 16
+  // copies of column 0, then its last 16 columns followed by 16 copies of
+  // the last: the 16-byte row loads of boxes that reach past the left or
+  // right edge read their clamped taps from here (AVX-512 kernels; null
+  // when not built or the plane is narrower than 16).
+  const uint8_t* apron = nullptr;
 };
+constexpr int kApron = 64;
+
+// The bytes of the aprons of all planes of a `source`-sized image.
+std::size_t apron_bytes(Size source) {
+  std::size_t n = 0;
+  for (int p = 0; p < Image420::kPlanes; ++p) n += static_cast<std::size_t>(Image420::plane_height(source.height, p)) * kApron;
+  return n;
+}
+
+void fill_apron(const uint8_t* plane, int stride, int width, int height, uint8_t* apron) {
+  for (int y = 0; y < height; ++y, plane += stride, apron += kApron) {
+    std::memset(apron, plane[0], 16);
+    std::memcpy(apron + 16, plane, 16);
+    std::memcpy(apron + 32, plane + width - 16, 16);
+    std::memset(apron + 48, plane[width - 1], 16);
+  }
+}
 
 // Samples with box edges left0 + s bx, top0 + s by (s = 0..count-1) of 1
 // (luma) or 2 (U, V) planes sharing the map, through sample_box.
@@ -169,40 +196,39 @@ AxisFilter filter_of_width(int32_t width, int32_t recip) {
 }
 
 // The row stream of one output row (see the header comment): per sample
-// of the row, box edges and filter parameters, and whether a vector-drawn
-// triangle covers it. Arrays of `capacity` (plane width + 8) entries.
+// of the row, box edges and filter parameters. Arrays of plane width + 16
+// entries. A vector triangle's filter has at most 4 taps per axis, so its
+// widths (<= 770) and halved reciprocals (<= 32767) fit 16 bits: x and y
+// share one int32 each. A width is never 0, so widths == 0 marks a sample
+// no vector-drawn triangle covers (all 0 between rows).
 struct RowStream {
   int32_t* left;
   int32_t* top;
-  int32_t* width_x;  // AxisFilter::width
-  int32_t* recip_x;  // AxisFilter::recip / 2 in both 16-bit halves
-  int32_t* width_y;
-  int32_t* recip_y;
-  int32_t* covered;  // -1 or 0; all 0 between rows
+  int32_t* widths;  // AxisFilter::width of x | of y << 16; 0: not covered
+  int32_t* recips;  // AxisFilter::recip / 2 of x | of y << 16
 };
 
+inline int32_t pack16(int32_t lo, int32_t hi) { return static_cast<int32_t>(static_cast<uint32_t>(lo) | static_cast<uint32_t>(hi) << 16); }
+
 #define SR_AVX2 __attribute__((target("avx2")))
+#define SR_AVX512 __attribute__((target("avx2,avx512f,avx512vl,avx512bw,avx512dq")))
 
 // Stage A for one span of a vector-drawn triangle: samples lo..lo+n-1.
-SR_AVX2 void stream_span(const RowStream& s, int lo, int n, int32_t left0, int32_t top0, int32_t bx, int32_t by,
+SR_AVX2 inline void stream_span(const RowStream& s, int lo, int n, int32_t left0, int32_t top0, int32_t bx, int32_t by,
                          const AxisFilter& fx, const AxisFilter& fy) {
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   __m256i left = _mm256_add_epi32(_mm256_set1_epi32(left0), _mm256_mullo_epi32(lane, _mm256_set1_epi32(bx)));
   __m256i top = _mm256_add_epi32(_mm256_set1_epi32(top0), _mm256_mullo_epi32(lane, _mm256_set1_epi32(by)));
   const __m256i step_x = _mm256_set1_epi32(bx * 8), step_y = _mm256_set1_epi32(by * 8);
-  const __m256i wx = _mm256_set1_epi32(fx.width), wy = _mm256_set1_epi32(fy.width);
-  const __m256i rx = _mm256_set1_epi16(static_cast<int16_t>(fx.recip / 2));
-  const __m256i ry = _mm256_set1_epi16(static_cast<int16_t>(fy.recip / 2));
+  const __m256i widths = _mm256_set1_epi32(pack16(fx.width, fy.width));
+  const __m256i recips = _mm256_set1_epi32(pack16(fx.recip / 2, fy.recip / 2));
   int x = 0;
   for (; x + 8 <= n; x += 8) {
     const int i = lo + x;
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.left + i), left);
     _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.top + i), top);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.width_x + i), wx);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.recip_x + i), rx);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.width_y + i), wy);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.recip_y + i), ry);
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.covered + i), _mm256_set1_epi32(-1));
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.widths + i), widths);
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.recips + i), recips);
     left = _mm256_add_epi32(left, step_x);
     top = _mm256_add_epi32(top, step_y);
   }
@@ -211,11 +237,30 @@ SR_AVX2 void stream_span(const RowStream& s, int lo, int n, int32_t left0, int32
     const __m256i mask = _mm256_cmpgt_epi32(_mm256_set1_epi32(n - x), lane);
     _mm256_maskstore_epi32(s.left + i, mask, left);
     _mm256_maskstore_epi32(s.top + i, mask, top);
-    _mm256_maskstore_epi32(s.width_x + i, mask, wx);
-    _mm256_maskstore_epi32(s.recip_x + i, mask, rx);
-    _mm256_maskstore_epi32(s.width_y + i, mask, wy);
-    _mm256_maskstore_epi32(s.recip_y + i, mask, ry);
-    _mm256_maskstore_epi32(s.covered + i, mask, mask);
+    _mm256_maskstore_epi32(s.widths + i, mask, widths);
+    _mm256_maskstore_epi32(s.recips + i, mask, recips);
+  }
+}
+
+// The same with 16-lane stores and a k-mask for the rest (vpmaskmovd stores
+// are slow on AMD; EVEX masked stores are not).
+SR_AVX512 inline void stream_span16(const RowStream& s, int lo, int n, int32_t left0, int32_t top0, int32_t bx, int32_t by,
+                             const AxisFilter& fx, const AxisFilter& fy) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  __m512i left = _mm512_add_epi32(_mm512_set1_epi32(left0), _mm512_mullo_epi32(lane, _mm512_set1_epi32(bx)));
+  __m512i top = _mm512_add_epi32(_mm512_set1_epi32(top0), _mm512_mullo_epi32(lane, _mm512_set1_epi32(by)));
+  const __m512i step_x = _mm512_set1_epi32(bx * 16), step_y = _mm512_set1_epi32(by * 16);
+  const __m512i widths = _mm512_set1_epi32(pack16(fx.width, fy.width));
+  const __m512i recips = _mm512_set1_epi32(pack16(fx.recip / 2, fy.recip / 2));
+  for (int x = 0; x < n; x += 16) {
+    const int i = lo + x;
+    const __mmask16 mask = n - x >= 16 ? __mmask16{0xFFFF} : static_cast<__mmask16>((1u << (n - x)) - 1);
+    _mm512_mask_storeu_epi32(s.left + i, mask, left);
+    _mm512_mask_storeu_epi32(s.top + i, mask, top);
+    _mm512_mask_storeu_epi32(s.widths + i, mask, widths);
+    _mm512_mask_storeu_epi32(s.recips + i, mask, recips);
+    left = _mm512_add_epi32(left, step_x);
+    top = _mm512_add_epi32(top, step_y);
   }
 }
 
@@ -290,110 +335,159 @@ SR_AVX2 inline __m256i half_min(__m256i v) {
   return _mm256_min_epi32(v, _mm256_shuffle_epi32(v, 0x4E));
 }
 
-// Stage B: filters samples x_begin..x_end-1 of the row stream into the
-// covered samples of dst (NP planes). NX, NY: the most taps of any
-// triangle in the row (2..4); lanes with fewer get zero weights for the
-// rest, as in sample_box.
+// vpshufb controls (per 128 bits) copying each 32-bit lane's low (high)
+// 16-bit half into both halves.
+SR_AVX2 inline __m128i low_halves() { return _mm_setr_epi8(0, 1, 0, 1, 4, 5, 4, 5, 8, 9, 8, 9, 12, 13, 12, 13); }
+SR_AVX2 inline __m128i high_halves() { return _mm_setr_epi8(2, 3, 2, 3, 6, 7, 6, 7, 10, 11, 10, 11, 14, 15, 14, 15); }
+
+// Byte masks of the 8 lanes of a group, indexed by the lanes' coverage bits:
+// byte k is 0xFF when lane k is covered.
+struct ByteMasks {
+  uint64_t m[256];
+  constexpr ByteMasks() : m() {
+    for (int c = 0; c < 256; ++c)
+      for (int k = 0; k < 8; ++k)
+        if ((c >> k) & 1) m[c] |= uint64_t{0xFF} << (8 * k);
+  }
+};
+constexpr ByteMasks kByteMasks;
+
+// The covered lanes (`cov`, a bit per lane; `widths`, their packed widths)
+// of the group at `x` through sample_box: the group's taps reach beyond the left or right edge, which
+// the reference formula clamps. Rare (edge columns), so kept out of line.
+template <int NP, int kLanes>
+__attribute__((noinline)) void group_scalar(const RowStream& s, int x, uint32_t cov, const int32_t* widths,
+                                            const PlaneSource* src, uint8_t* const* dst) {
+  for (int k = 0; k < kLanes; ++k) {
+    if (((cov >> k) & 1) == 0) continue;
+    const int i = x + k;
+    const uint32_t w = static_cast<uint32_t>(widths[k]), r = static_cast<uint32_t>(s.recips[i]);
+    const AxisFilter fx = filter_of_width(static_cast<int32_t>(w & 0xFFFF), static_cast<int32_t>(2 * (r & 0xFFFF)));
+    const AxisFilter fy = filter_of_width(static_cast<int32_t>(w >> 16), static_cast<int32_t>(2 * (r >> 16)));
+    for (int p = 0; p < NP; ++p)
+      dst[p][i] = sample_box(src[p].base, src[p].stride, src[p].width, src[p].height, s.left[i], s.top[i], fx, fy);
+  }
+}
+
+// Stage B: filters the covered samples of x_begin..x_end-1 of the row
+// stream into dst (NP planes). NX, NY: the most taps of any triangle in
+// the row (2..4); lanes with fewer get zero weights for the rest, as in
+// sample_box. Groups of 8 start at multiples of 8, so a group's 8-byte
+// store stays inside the row's stride (rows are 64-byte aligned,
+// runtime/image.h) and its 8 stream entries inside the arrays (plane width
+// + 16 entries); lanes outside x_begin..x_end are uncovered and keep their
+// bytes.
 template <int NX, int NY, int NP>
 SR_AVX2 void filter_row(const RowStream& s, int x_begin, int x_end, const PlaneSource* src, uint8_t* const* dst) {
-  const PlaneSource& s0 = src[0];
   const __m256i zero = _mm256_setzero_si256();
   const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
   const __m256i round = _mm256_set1_epi32(1 << 15);
   const __m256i byte_ramp = _mm256_set1_epi32(0x03020100), byte_splat = _mm256_set1_epi32(0x01010101);
   const __m256i max_rel = _mm256_set1_epi32(12), one = _mm256_set1_epi32(1);
-  const __m256i last_i0 = _mm256_set1_epi32(s0.width - 4), last_row_v = _mm256_set1_epi32(s0.height - 1);
-  const __m256i stride_v = _mm256_set1_epi32(s0.stride);
-  const int last_base = s0.width - 16;  // a 16-byte row load stays in the row
-  const int last_row = s0.height - 1;
-  const std::ptrdiff_t stride = s0.stride;
+  const __m256i last_row_v = _mm256_set1_epi32(src[0].height - 1);
+  const __m256i stride_v = _mm256_set1_epi32(src[0].stride);
+  // A 16-byte row load from `base` stays in the row.
+  // (A base read as unsigned: negative ones fail too; int64 so that a
+  // negative bound fails every base.)
+  const int64_t last_base = int64_t{src[0].width} - 16;
+  const int last_row = src[0].height - 1;
+  const std::ptrdiff_t stride = src[0].stride;
+  // Box rows j .. j + NY (NY + 1 rows at most: lanes a row lower) need no
+  // clamping for j in 0..last_interior.
+  const int64_t last_interior = int64_t{last_row} - NY;
+  // Local copies: the compiler cannot tell that the stores below leave the
+  // stream's pointers alone.
+  const int32_t* const s_left = s.left;
+  const int32_t* const s_top = s.top;
+  int32_t* const s_widths = s.widths;
+  const int32_t* const s_recips = s.recips;
+  const uint8_t* base[NP];
+  uint8_t* out[NP];
+  for (int p = 0; p < NP; ++p) {
+    base[p] = src[p].base;
+    out[p] = dst[p];
+  }
 
-  for (int x = x_begin; x < x_end; x += 8) {
-    const __m256i active = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.covered + x));
-    if (_mm256_testz_si256(active, active)) continue;
-    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s.covered + x), zero);  // ready for the next row
-    const uint32_t cov = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_castsi256_ps(active)));  // bit per lane
-    const int n = std::min(8, x_end - x);
-    __m256i left = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.left + x));
-    __m256i top = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.top + x));
-    __m256i wx = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.width_x + x));
-    __m256i rx = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.recip_x + x));
-    __m256i wy = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.width_y + x));
-    __m256i ry = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s.recip_y + x));
+  for (int x = x_begin & ~7; x < x_end; x += 8) {
+    __m256i widths = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s_widths + x));
+    if (_mm256_testz_si256(widths, widths)) continue;
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(s_widths + x), zero);  // ready for the next row
+    const __m256i inactive = _mm256_cmpeq_epi32(widths, zero);
+    const uint32_t cov = ~static_cast<uint32_t>(_mm256_movemask_ps(_mm256_castsi256_ps(inactive))) & 0xFF;  // bit per lane
+    __m256i left = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s_left + x));
+    __m256i top = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s_top + x));
+    __m256i recips = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(s_recips + x));
     if (cov != 0xFF) {
       // Lanes no vector triangle covers hold stale values: give them the
       // first covered lane's, so they neither fault nor spoil the checks.
       const int first = __builtin_ctz(cov);
-      const __m256i idx = _mm256_blendv_epi8(_mm256_set1_epi32(first), lane, active);
+      const __m256i idx = _mm256_blendv_epi8(lane, _mm256_set1_epi32(first), inactive);
       left = _mm256_permutevar8x32_epi32(left, idx);
       top = _mm256_permutevar8x32_epi32(top, idx);
-      wx = _mm256_permutevar8x32_epi32(wx, idx);
-      rx = _mm256_permutevar8x32_epi32(rx, idx);
-      wy = _mm256_permutevar8x32_epi32(wy, idx);
-      ry = _mm256_permutevar8x32_epi32(ry, idx);
+      widths = _mm256_permutevar8x32_epi32(widths, idx);
+      recips = _mm256_permutevar8x32_epi32(recips, idx);
     }
+    const __m256i wx = _mm256_and_si256(widths, _mm256_set1_epi32(0xFFFF)), wy = _mm256_srli_epi32(widths, 16);
+    // Each halved reciprocal in both 16-bit halves of its lane (vpmulhrsw).
+    const __m256i rx = _mm256_shuffle_epi8(recips, _mm256_broadcastsi128_si256(low_halves()));
+    const __m256i ry = _mm256_shuffle_epi8(recips, _mm256_broadcastsi128_si256(high_halves()));
     const __m256i i0 = _mm256_srai_epi32(left, kCoordBits), j0 = _mm256_srai_epi32(top, kCoordBits);
     const __m256i imin = half_min(i0), jmin = half_min(j0);
     const __m256i rel = _mm256_sub_epi32(i0, imin), jd = _mm256_sub_epi32(j0, jmin);
     const int base_lo = _mm256_cvtsi256_si32(imin), base_hi = _mm256_extract_epi32(imin, 4);
     const int j_lo = _mm256_cvtsi256_si32(jmin), j_hi = _mm256_extract_epi32(jmin, 4);
     const __m256i far = _mm256_or_si256(_mm256_cmpgt_epi32(rel, max_rel), _mm256_cmpgt_epi32(jd, one));
-    const bool rows_ok = _mm256_testz_si256(far, far) && base_lo >= 0 && base_hi >= 0 && base_lo <= last_base &&
-                         base_hi <= last_base;
-
-    __m256i result[NP];
+    const bool rows_ok = _mm256_testz_si256(far, far) && int64_t{static_cast<uint32_t>(base_lo)} <= last_base &&
+                         int64_t{static_cast<uint32_t>(base_hi)} <= last_base;
     if (!rows_ok) {
-      const __m256i outside = _mm256_or_si256(_mm256_cmpgt_epi32(zero, i0), _mm256_cmpgt_epi32(i0, last_i0));
+      const __m256i outside =
+          _mm256_or_si256(_mm256_cmpgt_epi32(zero, i0), _mm256_cmpgt_epi32(i0, _mm256_set1_epi32(src[0].width - 4)));
       if (!_mm256_testz_si256(outside, outside)) {
         // Taps beyond the left or right edge: the reference formula clamps them.
-        alignas(32) int32_t l[8], t[8], fw[8], fr[8], gw[8], gr[8];
-        _mm256_store_si256(reinterpret_cast<__m256i*>(l), left);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(t), top);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(fw), wx);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(fr), rx);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(gw), wy);
-        _mm256_store_si256(reinterpret_cast<__m256i*>(gr), ry);
-        for (int k = 0; k < n; ++k) {
-          if (((cov >> k) & 1) == 0) continue;
-          const AxisFilter fx = filter_of_width(fw[k], 2 * (fr[k] & 0xFFFF));
-          const AxisFilter fy = filter_of_width(gw[k], 2 * (gr[k] & 0xFFFF));
-          for (int p = 0; p < NP; ++p)
-            dst[p][x + k] = sample_box(src[p].base, src[p].stride, src[p].width, src[p].height, l[k], t[k], fx, fy);
-        }
+        // (The stream's widths are already cleared: pass the group's.)
+        alignas(32) int32_t w[8];
+        _mm256_store_si256(reinterpret_cast<__m256i*>(w), widths);
+        group_scalar<NP, 8>(s, x, cov, w, src, out);
         continue;
       }
     }
     __m256i wlo, whi, wyk[NY];
     x_weights<NX>(left, wx, rx, &wlo, &whi);
     y_weights<NY>(top, wy, ry, wyk);
+    __m256i result[NP];
     if (rows_ok) {
       // Each half loads 16 bytes of a box row from its leftmost first tap;
       // lane byte k takes byte (its first tap - base) + k. Lanes whose box
       // starts a row below their half's first row take their weights a row
-      // later; rows past the second whose weight is 0 in every lane add
-      // nothing and are skipped.
+      // later; trailing rows whose weight is 0 in every lane add nothing
+      // and are skipped.
       const __m256i control = _mm256_add_epi32(_mm256_mullo_epi32(rel, byte_splat), byte_ramp);
+      // Branch-free, as in filter_row16: the first NY rows always, the
+      // extra row only when some lane weights it.
       const __m256i lower = _mm256_cmpeq_epi32(jd, one);
       __m256i wrow[NY + 1];
-      int rows;
-      if (_mm256_testz_si256(lower, lower)) {
-        for (int r = 0; r < NY; ++r) wrow[r] = wyk[r];
-        rows = NY;
-      } else {
-        for (int r = 0; r <= NY; ++r) {
-          const __m256i own = r < NY ? wyk[r] : zero, shifted = r > 0 ? wyk[r - 1] : zero;
-          wrow[r] = _mm256_blendv_epi8(own, shifted, lower);
-        }
-        rows = NY + 1;
+      for (int r = 0; r <= NY; ++r) {
+        const __m256i own = r < NY ? wyk[r] : zero, shifted = r > 0 ? wyk[r - 1] : zero;
+        wrow[r] = _mm256_blendv_epi8(own, shifted, lower);
       }
-      while (rows > 2 && _mm256_testz_si256(wrow[rows - 1], wrow[rows - 1])) --rows;
+      const int rows = _mm256_testz_si256(wrow[NY], wrow[NY]) ? NY : NY + 1;
+      const bool interior = int64_t{static_cast<uint32_t>(j_lo)} <= last_interior &&
+                            int64_t{static_cast<uint32_t>(j_hi)} <= last_interior;
       for (int p = 0; p < NP; ++p) {
+        const uint8_t* lo = base[p] + j_lo * stride + base_lo;
+        const uint8_t* hi = base[p] + j_hi * stride + base_hi;
         __m256i acc = round;
-        for (int r = 0; r < rows; ++r) {
-          const uint8_t* row_lo = src[p].base + std::clamp(j_lo + r, 0, last_row) * stride;
-          const uint8_t* row_hi = src[p].base + std::clamp(j_hi + r, 0, last_row) * stride;
-          const __m256i raw = _mm256_loadu2_m128i(reinterpret_cast<const __m128i*>(row_hi + base_hi),
-                                                  reinterpret_cast<const __m128i*>(row_lo + base_lo));
+#pragma GCC unroll 8
+        for (int r = 0; r <= NY; ++r) {
+          if (r >= rows) break;
+          const uint8_t* row_lo = lo + r * stride;
+          const uint8_t* row_hi = hi + r * stride;
+          if (!interior) {  // near the top or bottom: the rows clamp
+            row_lo = base[p] + std::clamp(j_lo + r, 0, last_row) * stride + base_lo;
+            row_hi = base[p] + std::clamp(j_hi + r, 0, last_row) * stride + base_hi;
+          }
+          const __m256i raw = _mm256_loadu2_m128i(reinterpret_cast<const __m128i*>(row_hi),
+                                                  reinterpret_cast<const __m128i*>(row_lo));
           acc = _mm256_add_epi32(acc, _mm256_mullo_epi32(horizontal(_mm256_shuffle_epi8(raw, control), wlo, whi), wrow[r]));
         }
         result[p] = acc;
@@ -406,47 +500,290 @@ SR_AVX2 void filter_row(const RowStream& s, int x_begin, int x_end, const PlaneS
         index[r] = _mm256_add_epi32(_mm256_mullo_epi32(row, stride_v), i0);
       }
       for (int p = 0; p < NP; ++p) {
-        const int* base = reinterpret_cast<const int*>(src[p].base);
+        const int* b = reinterpret_cast<const int*>(base[p]);
         __m256i acc = round;
         for (int r = 0; r < NY; ++r) {
-          const __m256i g = _mm256_i32gather_epi32(base, index[r], 1);
+          const __m256i g = _mm256_i32gather_epi32(b, index[r], 1);
           acc = _mm256_add_epi32(acc, _mm256_mullo_epi32(horizontal(g, wlo, whi), wyk[r]));
         }
         result[p] = acc;
       }
     }
     // Only covered samples change.
-    const __m256i keep16 = _mm256_packs_epi32(active, active);  // [0..3 0..3 | 4..7 4..7]
-    const __m256i keep8 = _mm256_packs_epi16(keep16, keep16);
-    const __m128i keep = _mm_xor_si128(
-        _mm_unpacklo_epi32(_mm256_castsi256_si128(keep8), _mm256_extracti128_si256(keep8, 1)), _mm_set1_epi8(-1));
-    for (int p = 0; p < NP; ++p) {
-      uint8_t* d = dst[p] + x;
-      __m128i old;
-      if (n == 8) {
-        old = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(d));
-        _mm_storel_epi64(reinterpret_cast<__m128i*>(d), _mm_blendv_epi8(pack_lanes(result[p]), old, keep));
-      } else {
-        alignas(16) uint8_t tmp[16] = {};
-        std::memcpy(tmp, d, static_cast<std::size_t>(n));
-        old = _mm_load_si128(reinterpret_cast<const __m128i*>(tmp));
-        _mm_store_si128(reinterpret_cast<__m128i*>(tmp), _mm_blendv_epi8(pack_lanes(result[p]), old, keep));
-        std::memcpy(d, tmp, static_cast<std::size_t>(n));
+    if (cov == 0xFF) {
+      for (int p = 0; p < NP; ++p) _mm_storel_epi64(reinterpret_cast<__m128i*>(out[p] + x), pack_lanes(result[p]));
+    } else {
+      const __m128i keep = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(&kByteMasks.m[cov]));
+      for (int p = 0; p < NP; ++p) {
+        uint8_t* d = out[p] + x;
+        const __m128i old = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(d));
+        _mm_storel_epi64(reinterpret_cast<__m128i*>(d), _mm_blendv_epi8(old, pack_lanes(result[p]), keep));
       }
     }
   }
 }
 
+// ---- The AVX-512 build of stage B: the same formula on 16 lanes. ----
+//
+// Each 128-bit quarter of a register does what a half does in the AVX2
+// kernel (4 lanes, one 16-byte load per box row spread by vpshufb); the
+// horizontal pair sums are deferred to the end of the box (each lane's two
+// 32-bit partial sums are weighted by its y weight separately), as 512-bit
+// code has no vphaddd. Integer sums in another order: the same integers.
+//
+// GCC 12's AVX-512 intrinsics start many results from
+// _mm512_undefined_epi32(), which -Wmaybe-uninitialized reports once
+// inlined (a known false positive of the headers, not of this code).
+#if defined(__GNUC__) && !defined(__clang__)  // clang has no -Wmaybe-uninitialized (and would warn of that)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+
+template <int NX>
+SR_AVX512 inline void x_weights16(__m512i left, __m512i width, __m512i recip_half, __m512i* wlo, __m512i* whi) {
+  const __m512i zero = _mm512_setzero_si512();
+  const __m512i t = _mm512_and_si512(_mm512_srli_epi32(left, kCoordBits - kWeightBits), _mm512_set1_epi32(kWeightOne - 1));
+  const __m512i end = _mm512_add_epi32(t, width);  // <= 1023
+  __m512i p12 = _mm512_or_si512(end, _mm512_slli_epi32(end, 16));
+  p12 = _mm512_sub_epi16(p12, _mm512_set1_epi32(kWeightOne | (2 * kWeightOne) << 16));
+  p12 = _mm512_min_epi16(_mm512_max_epi16(p12, zero), _mm512_set1_epi16(kWeightOne));
+  p12 = _mm512_mulhrs_epi16(p12, recip_half);
+  __m512i sum = _mm512_madd_epi16(p12, _mm512_set1_epi16(1));  // w1 + w2
+  __m512i w23 = _mm512_srli_epi32(p12, 16);
+  if (NX == 4) {
+    __m512i o3 = _mm512_sub_epi32(end, _mm512_set1_epi32(3 * kWeightOne));
+    o3 = _mm512_min_epi32(_mm512_max_epi32(o3, zero), _mm512_set1_epi32(kWeightOne));
+    o3 = _mm512_mulhrs_epi16(o3, recip_half);  // the high half is 0
+    sum = _mm512_add_epi32(sum, o3);
+    w23 = _mm512_or_si512(w23, _mm512_slli_epi32(o3, 16));
+  }
+  const __m512i w0 = _mm512_sub_epi32(_mm512_set1_epi32(kWeightOne), sum);
+  const __m512i w01 = _mm512_mask_blend_epi16(0xAAAAAAAAu, w0, _mm512_slli_epi32(p12, 16));
+  *wlo = _mm512_unpacklo_epi32(w01, w23);
+  *whi = _mm512_unpackhi_epi32(w01, w23);
+}
+
+template <int NY>
+SR_AVX512 inline void y_weights16(__m512i top, __m512i width, __m512i recip_half, __m512i* w) {
+  const __m512i zero = _mm512_setzero_si512();
+  const __m512i t = _mm512_and_si512(_mm512_srli_epi32(top, kCoordBits - kWeightBits), _mm512_set1_epi32(kWeightOne - 1));
+  const __m512i end = _mm512_add_epi32(t, width);
+  __m512i sum = zero;
+  for (int k = 1; k < NY; ++k) {
+    __m512i o = _mm512_sub_epi32(end, _mm512_set1_epi32(k * kWeightOne));
+    if (NY > 2) o = _mm512_min_epi32(_mm512_max_epi32(o, zero), _mm512_set1_epi32(kWeightOne));
+    o = _mm512_mulhrs_epi16(o, recip_half);  // the high half is 0
+    w[k] = o;
+    sum = _mm512_add_epi32(sum, o);
+  }
+  w[0] = _mm512_sub_epi32(_mm512_set1_epi32(kWeightOne), sum);
+}
+
+// Minimum over each quarter (4 lanes), broadcast within the quarter.
+SR_AVX512 inline __m512i quarter_min(__m512i v) {
+  v = _mm512_min_epi32(v, _mm512_shuffle_epi32(v, _MM_PERM_CDAB));
+  return _mm512_min_epi32(v, _mm512_shuffle_epi32(v, _MM_PERM_BADC));
+}
+
+// One box row: the bytes of 16 lanes (4 taps each) times the x weights,
+// times the row's y weight, added to the deferred sums.
+SR_AVX512 inline void accumulate16(__m512i bytes, __m512i wlo, __m512i whi, __m512i wy, __m512i* acc_lo,
+                                   __m512i* acc_hi) {
+  const __m512i zero = _mm512_setzero_si512();
+  const __m512i lo = _mm512_madd_epi16(_mm512_unpacklo_epi8(bytes, zero), wlo);  // lanes 0, 1 of each quarter
+  const __m512i hi = _mm512_madd_epi16(_mm512_unpackhi_epi8(bytes, zero), whi);  // lanes 2, 3
+  *acc_lo = _mm512_add_epi32(*acc_lo, _mm512_mullo_epi32(lo, _mm512_unpacklo_epi32(wy, wy)));
+  *acc_hi = _mm512_add_epi32(*acc_hi, _mm512_mullo_epi32(hi, _mm512_unpackhi_epi32(wy, wy)));
+}
+
+// The deferred pair sums, rounded and clamped to 16 bytes in lane order.
+SR_AVX512 inline __m128i finish16(__m512i acc_lo, __m512i acc_hi) {
+  const __m512 a = _mm512_castsi512_ps(acc_lo), b = _mm512_castsi512_ps(acc_hi);
+  const __m512i even = _mm512_castps_si512(_mm512_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0)));
+  const __m512i odd = _mm512_castps_si512(_mm512_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1)));
+  __m512i v = _mm512_add_epi32(_mm512_add_epi32(even, odd), _mm512_set1_epi32(1 << 15));
+  v = _mm512_max_epi32(_mm512_srai_epi32(v, 16), _mm512_setzero_si512());
+  return _mm512_cvtusepi32_epi8(v);  // saturates at 255
+}
+
+template <int NX, int NY, int NP>
+SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const PlaneSource* src, uint8_t* const* dst) {
+  const __m512i zero = _mm512_setzero_si512();
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i byte_ramp = _mm512_set1_epi32(0x03020100), byte_splat = _mm512_set1_epi32(0x01010101);
+  const __m512i max_rel = _mm512_set1_epi32(12), one = _mm512_set1_epi32(1);
+  const int last_row = src[0].height - 1;
+  const __m512i last_row_v = _mm512_set1_epi32(last_row);
+  const __m512i stride_v = _mm512_set1_epi32(src[0].stride);
+  const std::ptrdiff_t stride = src[0].stride;
+  // Valid 16-byte row loads start at 0..width-16; box rows j..j+NY need no
+  // clamping for j in 0..last_row-NY. Negative bounds: nothing is valid.
+  const bool loads_fit = src[0].width >= 16, rows_fit = last_row - NY >= 0;
+  const bool aprons = src[0].apron != nullptr;
+  const __m512i last_base_v = _mm512_set1_epi32(src[0].width - 16);
+  const __m512i last_interior_v = _mm512_set1_epi32(last_row - NY);
+  const __m512i last_i0_v = _mm512_set1_epi32(src[0].width - 4);
+  const int32_t* const s_left = s.left;
+  const int32_t* const s_top = s.top;
+  int32_t* const s_widths = s.widths;
+  const int32_t* const s_recips = s.recips;
+  const uint8_t* base[NP];
+  uint8_t* out[NP];
+  for (int p = 0; p < NP; ++p) {
+    base[p] = src[p].base;
+    out[p] = dst[p];
+  }
+
+  for (int x = x_begin & ~15; x < x_end; x += 16) {
+    __m512i widths = _mm512_loadu_si512(s_widths + x);
+    const __mmask16 cov = _mm512_test_epi32_mask(widths, widths);
+    if (cov == 0) continue;
+    _mm512_storeu_si512(s_widths + x, zero);  // ready for the next row
+    __m512i left = _mm512_loadu_si512(s_left + x);
+    __m512i top = _mm512_loadu_si512(s_top + x);
+    __m512i recips = _mm512_loadu_si512(s_recips + x);
+    if (cov != 0xFFFF) {
+      // Uncovered lanes take the first covered lane's values (see filter_row).
+      const __m512i idx = _mm512_mask_blend_epi32(cov, _mm512_set1_epi32(__builtin_ctz(cov)), lane);
+      left = _mm512_permutexvar_epi32(idx, left);
+      top = _mm512_permutexvar_epi32(idx, top);
+      widths = _mm512_permutexvar_epi32(idx, widths);
+      recips = _mm512_permutexvar_epi32(idx, recips);
+    }
+    const __m512i wx = _mm512_and_si512(widths, _mm512_set1_epi32(0xFFFF)), wy = _mm512_srli_epi32(widths, 16);
+    const __m512i rx = _mm512_shuffle_epi8(recips, _mm512_broadcast_i32x4(low_halves()));
+    const __m512i ry = _mm512_shuffle_epi8(recips, _mm512_broadcast_i32x4(high_halves()));
+    const __m512i i0 = _mm512_srai_epi32(left, kCoordBits), j0 = _mm512_srai_epi32(top, kCoordBits);
+    const __m512i imin = quarter_min(i0), jmin = quarter_min(j0);
+    const __m512i rel = _mm512_sub_epi32(i0, imin), jd = _mm512_sub_epi32(j0, jmin);
+    const __mmask16 far = _mm512_cmpgt_epi32_mask(rel, max_rel) | _mm512_cmpgt_epi32_mask(jd, one);
+    const __mmask16 edge = _mm512_cmpgt_epu32_mask(imin, last_base_v);  // unsigned: negative bases too
+    // A quarter starting at -16..-1 or width-15..width reads the apron.
+    const __mmask16 beyond = _mm512_cmplt_epi32_mask(imin, _mm512_set1_epi32(-16)) |
+                             _mm512_cmpgt_epi32_mask(imin, _mm512_set1_epi32(src[0].width));
+    const bool rows_ok = far == 0 && loads_fit && (edge == 0 || (aprons && beyond == 0));
+    if (!rows_ok) {
+      const __mmask16 outside = _mm512_cmplt_epi32_mask(i0, zero) | _mm512_cmpgt_epi32_mask(i0, last_i0_v);
+      if (outside != 0) {
+        alignas(64) int32_t w[16];
+        _mm512_store_si512(w, widths);
+        group_scalar<NP, 16>(s, x, cov, w, src, out);
+        continue;
+      }
+    }
+    __m512i wlo, whi, wyk[NY];
+    x_weights16<NX>(left, wx, rx, &wlo, &whi);
+    y_weights16<NY>(top, wy, ry, wyk);
+    if (rows_ok) {
+      const __m512i control = _mm512_add_epi32(_mm512_mullo_epi32(rel, byte_splat), byte_ramp);
+      // Branch-free (whether some lane starts a row lower is as good as
+      // random under a shear): the blend with an empty mask is the
+      // identity. The first NY rows are always filtered, the extra row only
+      // when some lane weights it: a data-dependent row count cost more in
+      // mispredictions than the zero-weight rows it skipped.
+      const __mmask16 lower = _mm512_cmpeq_epi32_mask(jd, one);
+      __m512i wrow[NY + 1];
+      for (int r = 0; r <= NY; ++r) {
+        const __m512i own = r < NY ? wyk[r] : zero, shifted = r > 0 ? wyk[r - 1] : zero;
+        wrow[r] = _mm512_mask_blend_epi32(lower, own, shifted);
+      }
+      const int rows = _mm512_test_epi32_mask(wrow[NY], wrow[NY]) != 0 ? NY + 1 : NY;
+      const bool interior = rows_fit && edge == 0 && _mm512_cmpgt_epu32_mask(jmin, last_interior_v) == 0;
+      __m128i bytes[NP];
+      if (interior) {
+        // Byte offsets of each quarter's first row (lanes 0, 4, 8, 12),
+        // taken out by register moves: read back from a vector store, they
+        // would wait for it (no store-to-load forwarding from part of a
+        // wide store).
+        const __m512i off = _mm512_add_epi32(_mm512_mullo_epi32(jmin, stride_v), imin);
+        const std::ptrdiff_t o0 = _mm_cvtsi128_si32(_mm512_castsi512_si128(off));
+        const std::ptrdiff_t o1 = _mm_cvtsi128_si32(_mm512_extracti32x4_epi32(off, 1));
+        const std::ptrdiff_t o2 = _mm_cvtsi128_si32(_mm512_extracti32x4_epi32(off, 2));
+        const std::ptrdiff_t o3 = _mm_cvtsi128_si32(_mm512_extracti32x4_epi32(off, 3));
+        for (int p = 0; p < NP; ++p) {
+          __m512i acc_lo = zero, acc_hi = zero;
+#pragma GCC unroll 8
+          for (int r = 0; r <= NY; ++r) {
+            if (r >= rows) break;
+            const uint8_t* b = base[p] + r * stride;
+            __m512i raw = _mm512_castsi128_si512(_mm_loadu_si128(reinterpret_cast<const __m128i*>(b + o0)));
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + o1)), 1);
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + o2)), 2);
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(b + o3)), 3);
+            accumulate16(_mm512_shuffle_epi8(raw, control), wlo, whi, wrow[r], &acc_lo, &acc_hi);
+          }
+          bytes[p] = finish16(acc_lo, acc_hi);
+        }
+      } else {
+        // Near the top or bottom (rows clamp) or the left or right edge
+        // (quarters read the apron): each quarter's rows addressed alone.
+        alignas(64) int32_t iq[16], jq[16];
+        _mm512_store_si512(iq, imin);
+        _mm512_store_si512(jq, jmin);
+        for (int p = 0; p < NP; ++p) {
+          const uint8_t* start[4];
+          std::ptrdiff_t pitch[4];
+          for (int q = 0; q < 4; ++q) {
+            const int i = iq[4 * q];
+            if (i < 0) {
+              start[q] = src[p].apron + (i + 16);
+              pitch[q] = kApron;
+            } else if (i > src[p].width - 16) {
+              start[q] = src[p].apron + (i - (src[p].width - 16) + 32);
+              pitch[q] = kApron;
+            } else {
+              start[q] = base[p] + i;
+              pitch[q] = stride;
+            }
+          }
+          __m512i acc_lo = zero, acc_hi = zero;
+          for (int r = 0; r < rows; ++r) {
+            const uint8_t* at[4];
+            for (int q = 0; q < 4; ++q) at[q] = start[q] + std::clamp(jq[4 * q] + r, 0, last_row) * pitch[q];
+            __m512i raw = _mm512_castsi128_si512(_mm_loadu_si128(reinterpret_cast<const __m128i*>(at[0])));
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(at[1])), 1);
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(at[2])), 2);
+            raw = _mm512_inserti32x4(raw, _mm_loadu_si128(reinterpret_cast<const __m128i*>(at[3])), 3);
+            accumulate16(_mm512_shuffle_epi8(raw, control), wlo, whi, wrow[r], &acc_lo, &acc_hi);
+          }
+          bytes[p] = finish16(acc_lo, acc_hi);
+        }
+      }
+      for (int p = 0; p < NP; ++p) _mm_mask_storeu_epi8(out[p] + x, cov, bytes[p]);
+    } else {
+      // Scattered boxes: a 32-bit gather of each lane's 4 taps per box row.
+      __m512i index[NY];
+      for (int r = 0; r < NY; ++r) {
+        const __m512i row = _mm512_min_epi32(_mm512_max_epi32(_mm512_add_epi32(j0, _mm512_set1_epi32(r)), zero), last_row_v);
+        index[r] = _mm512_add_epi32(_mm512_mullo_epi32(row, stride_v), i0);
+      }
+      for (int p = 0; p < NP; ++p) {
+        __m512i acc_lo = zero, acc_hi = zero;
+        for (int r = 0; r < NY; ++r)
+          accumulate16(_mm512_i32gather_epi32(index[r], base[p], 1), wlo, whi, wyk[r], &acc_lo, &acc_hi);
+        _mm_mask_storeu_epi8(out[p] + x, cov, finish16(acc_lo, acc_hi));
+      }
+    }
+  }
+}
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
 using RowFilter = void (*)(const RowStream&, int, int, const PlaneSource*, uint8_t* const*);
 
 template <int NP>
-RowFilter pick_row_filter(int nx, int ny) {
-  static constexpr RowFilter table[3][3] = {
-      {filter_row<2, 2, NP>, filter_row<2, 3, NP>, filter_row<2, 4, NP>},
-      {filter_row<3, 2, NP>, filter_row<3, 3, NP>, filter_row<3, 4, NP>},
-      {filter_row<4, 2, NP>, filter_row<4, 3, NP>, filter_row<4, 4, NP>},
+RowFilter pick_row_filter(int nx, int ny, bool evex) {
+  static constexpr RowFilter table[2][3][3] = {
+      {{filter_row<2, 2, NP>, filter_row<2, 3, NP>, filter_row<2, 4, NP>},
+       {filter_row<3, 2, NP>, filter_row<3, 3, NP>, filter_row<3, 4, NP>},
+       {filter_row<4, 2, NP>, filter_row<4, 3, NP>, filter_row<4, 4, NP>}},
+      {{filter_row16<2, 2, NP>, filter_row16<2, 3, NP>, filter_row16<2, 4, NP>},
+       {filter_row16<3, 2, NP>, filter_row16<3, 3, NP>, filter_row16<3, 4, NP>},
+       {filter_row16<4, 2, NP>, filter_row16<4, 3, NP>, filter_row16<4, 4, NP>}},
   };
-  return table[nx - 2][ny - 2];
+  return table[evex][nx - 2][ny - 2];
 }
 
 bool cpu_has_avx2() {
@@ -454,12 +791,19 @@ bool cpu_has_avx2() {
   return has;
 }
 
+bool cpu_has_evex() {
+  static const bool has = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("avx512f") &&
+                          __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw") &&
+                          __builtin_cpu_supports("avx512dq");
+  return has;
+}
+
 // True when every box edge of the triangle's sample box fits int32 with
-// room to spare (stage A steps them in int32, 8 lanes past a span).
+// room to spare (stage A steps them in int32, up to 16 lanes past a span).
 bool fits_int32(const PlaneMap& m, const SampleBox& box) {
   constexpr int64_t kLimit = int64_t{1} << 30;
   if (std::abs(m.bx) > (int64_t{1} << 26) || std::abs(m.by) > (int64_t{1} << 26)) return false;
-  const int is[2] = {box.i0, box.i1 + 8}, ks[2] = {box.k0, box.k1};
+  const int is[2] = {box.i0, box.i1 + 16}, ks[2] = {box.k0, box.k1};
   for (int i : is)
     for (int k : ks)
       if (std::abs(m.left(i, k)) > kLimit || std::abs(m.top(i, k)) > kLimit) return false;
@@ -484,12 +828,21 @@ class Batcher {
  public:
   // `streams`: the row stream for luma and chroma, or null for the
   // portable path.
-  Batcher(const Image420& source, Image420& out, const RowStream* streams) : out_(out), streams_(streams) {
+  // `apron`: apron_bytes(source size) bytes for the AVX-512 kernels, or null.
+  Batcher(const Image420& source, Image420& out, const RowStream* streams, bool evex, uint8_t* apron)
+      : out_(out), streams_(streams), evex_(evex) {
     const Size out_stored{out.width(), out.height()};
     grids_[0] = plane_grid(out_stored, 0);
     grids_[1] = plane_grid(out_stored, 1);
-    for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int p = 0; p < Image420::kPlanes; ++p) {
       planes_[p] = {source.data(p), source.stride(p), source.plane_width(p), source.plane_height(p)};
+      if (apron && planes_[p].width >= 16) {
+        // Once per frame: 64 bytes per source row, next to nothing.
+        fill_apron(planes_[p].base, planes_[p].stride, planes_[p].width, planes_[p].height, apron);
+        planes_[p].apron = apron;
+      }
+      if (apron) apron += static_cast<std::size_t>(planes_[p].height) * kApron;
+    }
   }
 
   void add(const Triangle& t) {
@@ -518,7 +871,21 @@ class Batcher {
   int64_t covered() const { return covered_; }
 
  private:
+  using StreamSpan = void (*)(const RowStream&, int, int, int32_t, int32_t, int32_t, int32_t, const AxisFilter&,
+                              const AxisFilter&);
+
   void draw(int group) {
+    if (!streams_) draw_rows<stream_span>(group);  // the portable path never streams
+    else if (evex_) draw16(group);
+    else draw8(group);
+  }
+  // The row walk compiled with each stage A writer inlined: per span the
+  // call and its set-up were a large part of stage A.
+  SR_AVX512 __attribute__((noinline)) void draw16(int group) { draw_rows<stream_span16>(group); }
+  SR_AVX2 __attribute__((noinline)) void draw8(int group) { draw_rows<stream_span>(group); }
+
+  template <StreamSpan kStream>
+  inline __attribute__((always_inline)) void draw_rows(int group) {
     const PlaneGrid& g = grids_[group];
     int k_begin = g.height, k_end = -1;
     for (int b = 0; b < count_; ++b) {
@@ -557,7 +924,7 @@ class Batcher {
           }
           hits += count;
           if (e.vector[group]) {
-            stream_span(streams_[group], first, count, static_cast<int32_t>(m.left(first, k)),
+            kStream(streams_[group], first, count, static_cast<int32_t>(m.left(first, k)),
                         static_cast<int32_t>(m.top(first, k)), static_cast<int32_t>(m.bx), static_cast<int32_t>(m.by),
                         m.fx, m.fy);
             x_begin = std::min(x_begin, first);
@@ -576,13 +943,13 @@ class Batcher {
             for (int p = 0; p < job.nplanes; ++p) at.dst[p] = job.dst[p] + first;
             span_scalar(at);
             // A later triangle drawn directly wins over earlier streamed ones.
-            if (streams_) std::fill_n(streams_[group].covered + first, count, 0);
+            if (streams_) std::fill_n(streams_[group].widths + first, count, 0);
           }
         }
         if (group == 0) covered_ += e.t.sign * hits;
       }
       if (x_begin < x_end) {
-        const RowFilter filter = group == 0 ? pick_row_filter<1>(nx, ny) : pick_row_filter<2>(nx, ny);
+        const RowFilter filter = group == 0 ? pick_row_filter<1>(nx, ny, evex_) : pick_row_filter<2>(nx, ny, evex_);
         filter(streams_[group], x_begin, x_end, job.src, job.dst);
       }
     }
@@ -590,6 +957,7 @@ class Batcher {
 
   Image420& out_;
   const RowStream* streams_;
+  bool evex_;  // the AVX-512VL build of the kernels
   PlaneGrid grids_[2];
   PlaneSource planes_[3];
   BatchEntry entries_[kBatch];
@@ -598,34 +966,37 @@ class Batcher {
   int64_t covered_ = 0;
 };
 
-// Scratch of the row streams for an output `width` px wide: 7 int32
-// arrays per plane group, each of plane width + 8 entries.
+// Scratch of the row streams for an output `width` px wide: 4 int32
+// arrays per plane group, each of plane width + 16 entries (a 16-lane
+// group starting at a multiple of 16 stays inside).
 std::size_t stream_words(int width) {
-  const std::size_t luma = static_cast<std::size_t>(width) + 8, chroma = static_cast<std::size_t>(width + 1) / 2 + 8;
-  return 7 * (luma + chroma);
+  const std::size_t luma = static_cast<std::size_t>(width) + 16, chroma = static_cast<std::size_t>(width + 1) / 2 + 16;
+  return 4 * (luma + chroma);
+}
+
+// The row streams, then (AVX-512 kernels) the source's aprons.
+std::size_t scratch_words(Size out, Size source, bool evex) {
+  return stream_words(out.width) + (evex ? (apron_bytes(source) + 3) / 4 : 0);
 }
 
 void make_streams(int32_t* words, int width, RowStream* streams) {
-  const std::size_t n[2] = {static_cast<std::size_t>(width) + 8, static_cast<std::size_t>(width + 1) / 2 + 8};
+  const std::size_t n[2] = {static_cast<std::size_t>(width) + 16, static_cast<std::size_t>(width + 1) / 2 + 16};
   int32_t* w = words;
   for (int g = 0; g < 2; ++g) {
     RowStream& s = streams[g];
     s.left = w;
     s.top = w + n[g];
-    s.width_x = w + 2 * n[g];
-    s.recip_x = w + 3 * n[g];
-    s.width_y = w + 4 * n[g];
-    s.recip_y = w + 5 * n[g];
-    s.covered = w + 6 * n[g];
-    std::fill_n(s.covered, n[g], 0);
-    w += 7 * n[g];
+    s.widths = w + 2 * n[g];
+    s.recips = w + 3 * n[g];
+    std::fill_n(s.widths, n[g], 0);
+    w += 4 * n[g];
   }
 }
 
-// `scratch`: stream_words(out.width()) words for the vector path, or null
-// for the portable path.
+// `scratch`: scratch_words(out size, source size, evex) words for the
+// vector path, or null for the portable path.
 void render(const Image420& source, Size source_display, const WarpMesh& mesh, Image420& out, RenderStats* stats,
-            int32_t* scratch) {
+            int32_t* scratch, bool evex) {
   const Size out_stored{out.width(), out.height()};
   const int64_t luma_pixels = int64_t{out_stored.width} * out_stored.height;
   if (stats) stats->uncovered_pixels = luma_pixels;
@@ -636,7 +1007,8 @@ void render(const Image420& source, Size source_display, const WarpMesh& mesh, I
   if (scratch) make_streams(scratch, out.width(), streams);
 
   const Spaces sp = make_spaces(mesh, out_stored, Size{source.width(), source.height()}, source_display);
-  Batcher batcher(source, out, scratch ? streams : nullptr);
+  uint8_t* apron = scratch && evex ? reinterpret_cast<uint8_t*>(scratch + stream_words(out.width())) : nullptr;
+  Batcher batcher(source, out, scratch ? streams : nullptr, evex, apron);
   // The reference's order (for_each_triangle), a batch per mesh row.
   Triangle t;
   for (int r = 0; r < mesh.rows; ++r) {
@@ -655,18 +1027,30 @@ void render(const Image420& source, Size source_display, const WarpMesh& mesh, I
 
 void render_mesh(const Image420& source, Size source_display, const WarpMesh& mesh, Image420& out,
                  RenderStats* stats) {
-  if (!cpu_has_avx2() || out.empty()) {
-    render(source, source_display, mesh, out, stats, nullptr);
-    return;
-  }
-  std::vector<int32_t> scratch(stream_words(out.width()));
-  render(source, source_display, mesh, out, stats, scratch.data());
+  render_mesh_kernels(source, source_display, mesh, out, stats, render_detail::Kernels::kBest);
 }
 
 void render_mesh_portable(const Image420& source, Size source_display, const WarpMesh& mesh, Image420& out,
                           RenderStats* stats) {
-  render(source, source_display, mesh, out, stats, nullptr);
+  render_mesh_kernels(source, source_display, mesh, out, stats, render_detail::Kernels::kPortable);
 }
+
+namespace render_detail {
+
+bool render_mesh_kernels(const Image420& source, Size source_display, const WarpMesh& mesh, Image420& out,
+                         RenderStats* stats, Kernels kernels) {
+  const bool avx2 = kernels != Kernels::kPortable && cpu_has_avx2();
+  const bool evex = kernels == Kernels::kBest && cpu_has_evex();
+  if (!avx2 || out.empty()) {
+    sr::render(source, source_display, mesh, out, stats, nullptr, false);
+  } else {
+    std::vector<int32_t> scratch(scratch_words(Size{out.width(), out.height()}, Size{source.width(), source.height()}, evex));
+    sr::render(source, source_display, mesh, out, stats, scratch.data(), evex);
+  }
+  return kernels == Kernels::kPortable || (kernels == Kernels::kAvx2 && avx2) || (kernels == Kernels::kBest);
+}
+
+}  // namespace render_detail
 
 Status Renderer::open(Size source_stored, Size output_stored) {
   constexpr int kMaxSide = 16384;
@@ -676,7 +1060,7 @@ Status Renderer::open(Size source_stored, Size output_stored) {
                               " outside 1.." + std::to_string(kMaxSide));
   source_stored_ = source_stored;
   output_stored_ = output_stored;
-  scratch_.assign(cpu_has_avx2() ? stream_words(output_stored.width) : 0, 0);
+  scratch_.assign(cpu_has_avx2() ? scratch_words(output_stored, source_stored, cpu_has_evex()) : 0, 0);
   open_ = true;
   return Status::ok();
 }
@@ -686,7 +1070,7 @@ Status Renderer::render(const Image420& source, Size source_display, const WarpM
   if (!open_) return internal_error("renderer used before open()");
   if (Size{source.width(), source.height()} != source_stored_ || Size{out.width(), out.height()} != output_stored_)
     return invalid_argument("renderer: images do not have the sizes given to open()");
-  sr::render(source, source_display, mesh, out, stats, scratch_.empty() ? nullptr : scratch_.data());
+  sr::render(source, source_display, mesh, out, stats, scratch_.empty() ? nullptr : scratch_.data(), cpu_has_evex());
   return Status::ok();
 }
 

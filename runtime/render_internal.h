@@ -39,6 +39,7 @@
 
 #include "runtime/image.h"
 #include "runtime/mesh.h"
+#include "runtime/render.h"
 
 namespace sr::render_detail {
 
@@ -198,6 +199,15 @@ inline uint8_t sample_box(const uint8_t* base, int stride, int w, int h, int64_t
 bool mesh_is_valid(const WarpMesh& mesh);
 Spaces make_spaces(const WarpMesh& mesh, Size out_stored, Size source_stored, Size source_display);
 PlaneGrid plane_grid(Size out_stored, int plane);
+
+// Test aid: the fast renderer with a chosen set of kernels. kPortable: no
+// vector code; kAvx2: the AVX2 kernels (when the CPU has AVX2); kBest: what
+// render_mesh and Renderer use (the AVX-512 kernels when the CPU has
+// AVX-512 F/VL/BW/DQ, else AVX2). All give the same bits. False when the
+// CPU lacks AVX2 for kAvx2 (the portable path ran instead). Allocates.
+enum class Kernels { kPortable, kAvx2, kBest };
+bool render_mesh_kernels(const Image420& source, Size source_display, const WarpMesh& mesh, Image420& out,
+                         RenderStats* stats, Kernels kernels);
 
 // Calls per_triangle(t) for both triangles of every quad, row by row: the
 // drawing order, which decides the colour of a pixel a fold draws twice.

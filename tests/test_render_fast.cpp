@@ -19,6 +19,7 @@
 #include "runtime/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/render.h"
+#include "runtime/render_internal.h"
 
 namespace {
 std::atomic<long> g_allocations{0};
@@ -78,26 +79,33 @@ Diff compare(const Image420& a, const Image420& b) {
   return d;
 }
 
-// Renders with the reference, the fast renderer and its portable path into
-// outputs prefilled alike, and checks they agree: at most one code value
-// apart (the contract), and in fact identical (what the implementation
-// gives today: all three evaluate the same integer formula), with the
-// same coverage.
+// Renders with the reference, the fast renderer (its best kernels: the
+// AVX-512 ones on a CPU that has them), its AVX2 kernels and its portable
+// path into outputs prefilled alike, and checks they agree: at most one
+// code value apart (the contract), and in fact identical (what the
+// implementation gives today: all evaluate the same integer formula), with
+// the same coverage.
 void expect_matches_reference(const Image420& source, Size source_display, const WarpMesh& mesh, Size out_size) {
-  Image420 ref, fast, portable;
-  for (Image420* o : {&ref, &fast, &portable}) {
+  using render_detail::Kernels;
+  Image420 ref, fast, avx2, portable;
+  for (Image420* o : {&ref, &fast, &avx2, &portable}) {
     o->allocate(out_size.width, out_size.height);
     o->fill(3, 250, 7);
   }
-  RenderStats sr, sf, sp;
+  RenderStats sr, sf, sa, sp;
   render_mesh_reference(source, source_display, mesh, ref, &sr);
   render_mesh(source, source_display, mesh, fast, &sf);
+  render_detail::render_mesh_kernels(source, source_display, mesh, avx2, &sa, Kernels::kAvx2);
   render_mesh_portable(source, source_display, mesh, portable, &sp);
   const Diff d = compare(ref, fast);
   EXPECT_LE(d.max, 1);
   EXPECT_EQ(d.mismatches, 0);
+  const Diff da = compare(ref, avx2);
+  EXPECT_LE(da.max, 1);
+  EXPECT_EQ(da.mismatches, 0);
   EXPECT_TRUE(portable.same_pixels(fast));
   EXPECT_EQ(sr.uncovered_pixels, sf.uncovered_pixels);
+  EXPECT_EQ(sr.uncovered_pixels, sa.uncovered_pixels);
   EXPECT_EQ(sr.uncovered_pixels, sp.uncovered_pixels);
 }
 
@@ -179,6 +187,32 @@ TEST(RenderMeshFast, MatchesReferenceWithFoldsCropsAndHalfLayouts) {
     WarpMesh mesh = make_mesh(Size{640, 360}, 4, 4, 1, 1, 0, 0, {0, 0, 640, 360});
     for (Vec2f& s : mesh.source) s = Vec2f{s.x * 3 - 640, s.y * 3 - 360};  // source far outside
     expect_matches_reference(source, Size{640, 360}, mesh, Size{320, 360});
+  }
+}
+
+TEST(RenderMeshFast, MatchesReferenceWithBoxesPastTheEdges) {
+  // Boxes that hang past the left, right, top and bottom edges by 0 to 15
+  // samples, whose taps the reference clamps: the vector kernels read them
+  // from the per-row aprons (AVX-512) or fall back to sample_box (AVX2).
+  // The source grid is stretched about the centre so the outer cells reach
+  // up to `reach` source px beyond the picture, under shrinks of 1 to 3 and
+  // a jitter.
+  std::mt19937 rng(109);
+  const Size source_size{320, 180};
+  Image420 source;
+  source.allocate(source_size.width, source_size.height);
+  for (double reach : {0.5, 2.0, 7.0, 15.0}) {
+    for (Size out : {Size{320, 180}, Size{240, 180}, Size{110, 62}}) {
+      SCOPED_TRACE(::testing::Message() << "reach " << reach << " out " << out.width << "x" << out.height);
+      fill_random(source, rng);
+      WarpMesh mesh = random_mesh(source_size, out, 16, 9, 0.2, false, 0, rng);
+      const double sx = (source_size.width + 2 * reach) / source_size.width;
+      const double sy = (source_size.height + 2 * reach) / source_size.height;
+      for (Vec2f& v : mesh.source)
+        v = Vec2f{static_cast<float>((v.x - source_size.width / 2.0) * sx + source_size.width / 2.0),
+                  static_cast<float>((v.y - source_size.height / 2.0) * sy + source_size.height / 2.0)};
+      expect_matches_reference(source, source_size, mesh, out);
+    }
   }
 }
 

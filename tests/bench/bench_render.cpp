@@ -2,8 +2,10 @@
 // retargeted to 1440x1080 per eye, luma and chroma, prefilter included,
 // with the linear baseline mesh and with a randomly perturbed warp of the
 // default 32x18 grid; the fast renderer (render_mesh, through a Renderer as
-// the Retargeter holds it) and the plain reference. Target (issue 5):
-// <= 6 ms per frame pair on one core for the fast one. Run:
+// the Retargeter holds it; AVX-512 kernels where the CPU has them), the
+// same held to its AVX2 kernels, its portable path and the plain
+// reference. Target (issue 5): <= 6 ms per frame pair on one core for the
+// fast one. Run:
 //   build-render/bin/bench_render --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 // and read the _min rows (the least disturbed repetition).
 #include <benchmark/benchmark.h>
@@ -16,6 +18,7 @@
 #include "runtime/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/render.h"
+#include "runtime/render_internal.h"
 
 namespace sr {
 namespace {
@@ -96,6 +99,22 @@ void BM_RenderReferencePair1080p(benchmark::State& state, double jitter) {
   finish(state, stats);
 }
 
+// The fast renderer held to its AVX2 kernels (what a CPU without AVX-512
+// runs); through the test aid, which allocates its scratch (35 KB) per call.
+void BM_RenderAvx2Pair1080p(benchmark::State& state, double jitter) {
+  Scene s;
+  make_scene(jitter, &s);
+  RenderStats stats;
+  for (auto _ : state) {
+    for (int e = 0; e < 2; ++e) {
+      render_detail::render_mesh_kernels(s.eyes[e], kSource, s.mesh, s.out[e], &stats, render_detail::Kernels::kAvx2);
+      benchmark::DoNotOptimize(s.out[e].data(0));
+    }
+    benchmark::ClobberMemory();
+  }
+  finish(state, stats);
+}
+
 void BM_RenderPortablePair1080p(benchmark::State& state, double jitter) {
   Scene s;
   make_scene(jitter, &s);
@@ -118,6 +137,8 @@ double min_of(const std::vector<double>& v) { return *std::min_element(v.begin()
 BENCHMARK_CAPTURE(BM_RenderPair1080p, linear, 0.0)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 BENCHMARK_CAPTURE(BM_RenderPair1080p, warp, 0.15)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 BENCHMARK_CAPTURE(BM_RenderPair1080p, warp_rough, 0.3)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(BM_RenderAvx2Pair1080p, linear, 0.0)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
+BENCHMARK_CAPTURE(BM_RenderAvx2Pair1080p, warp, 0.15)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 BENCHMARK_CAPTURE(BM_RenderReferencePair1080p, linear, 0.0)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 BENCHMARK_CAPTURE(BM_RenderReferencePair1080p, warp, 0.15)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
 BENCHMARK_CAPTURE(BM_RenderPortablePair1080p, linear, 0.0)->Unit(benchmark::kMillisecond)->ComputeStatistics("min", min_of);
