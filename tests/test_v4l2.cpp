@@ -314,8 +314,12 @@ TEST_F(V4l2Device, PacingHoldsFramesToTheirPtsAndTheConsumerSeesWriteTimeOnTheMo
     // inside write(): the stamp lies within the write_video() call.
     EXPECT_GE(stamp[i], before[i] - 1) << i;
     EXPECT_LE(stamp[i], after[i] + 1) << i;
-    // ... and pacing put at least the pts spacing between them.
-    EXPECT_GE(stamp[i] - stamp[0], i * kStepMs * 1000 - 1000) << i;
+    // ... and pacing held frame i until i pts steps after the first
+    // write_video() began (the pacing clock starts there). Measured from the
+    // first stamp instead, a first write() that the emulated VM delays by a
+    // few ms makes every later gap look that much short (seen in CI: 96.7
+    // ms for 100).
+    EXPECT_GE(stamp[i] - before[0], i * kStepMs * 1000 - 1000) << i;
   }
   // S_PARM on the output is what the consumer reads with G_PARM.
   v4l2_streamparm parm{};
