@@ -12,7 +12,8 @@
 #
 #   FUZZ_SECONDS=60 tools/fuzz.sh                # all targets
 #   FUZZ_SECONDS=10 tools/fuzz.sh fuzz_options   # some targets
-#   FUZZ_JOBS=2 (build parallelism), FUZZ_BUILD_DIR=build-fuzz
+#   FUZZ_JOBS=2 (build parallelism), FUZZ_BUILD_DIR=build-fuzz,
+#   FUZZ_PARALLEL=2 (targets fuzzed at once)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -131,12 +132,15 @@ run_target() {
 }
 
 # libFuzzer runs one process on one core: two targets at a time use both
-# cores (each still gets its full time budget).
+# cores (each still gets its full time budget). FUZZ_PARALLEL=4 runs all four
+# at once, each for its full wall time on half a core (CI: it saves a minute
+# of the 30).
+parallel=${FUZZ_PARALLEL:-2}
 pids=()
 for t in "${targets[@]}"; do
   run_target "$t" &
   pids+=($!)
-  if [ ${#pids[@]} -eq 2 ]; then
+  if [ ${#pids[@]} -ge "$parallel" ]; then
     wait "${pids[@]}" || true
     pids=()
   fi
