@@ -17,10 +17,14 @@ ninja -C build-sanitize
 # qemu's software CPU takes minutes that CI's 30 do not have (the V4L2 code's
 # host-side tests, the conversion kernels against their reference, still
 # run here).
+# The display tests (display_xvfb.*, Methods/display_aspect.*) also run in
+# tools/test.sh only: they are RUN_SERIAL (timing, screenshots), so here they
+# would hold one core idle for about 50 s of the 30 minutes.
 # SDL_RENDER_DRIVER=software: Mesa's GL driver, which SDL loads and unloads
 # with dlopen, leaks 2 x 56 bytes that LeakSanitizer can no longer name (the
 # library is gone at exit); the software renderer draws the same pixels.
 SDL_RENDER_DRIVER=software \
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 \
 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-  ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900 -E '^v4l2_loopback_vm$'
+  ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900 \
+    -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*)$'
