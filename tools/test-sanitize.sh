@@ -19,7 +19,10 @@ ninja -C build-sanitize
 # run here).
 # The display tests (display_xvfb.*, Methods/display_aspect.*) also run in
 # tools/test.sh only: they are RUN_SERIAL (timing, screenshots), so here they
-# would hold one core idle for about 50 s of the 30 minutes.
+# would hold one core idle for about 50 s of the 30 minutes. So do the
+# allocation-counting tests (the sanitizer owns malloc here, so they count
+# less) and the solver's accuracy check (numerics, 41 s under ASan): about
+# 60 s more.
 # SDL_RENDER_DRIVER=software: Mesa's GL driver, which SDL loads and unloads
 # with dlopen, leaks 2 x 56 bytes that LeakSanitizer can no longer name (the
 # library is gone at exit); the software renderer draws the same pixels.
@@ -27,4 +30,4 @@ SDL_RENDER_DRIVER=software \
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 \
 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900 \
-    -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*)$'
+    -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*|Methods/RetargeterSteadyState\..*|Solver\.NoHeapAllocationAfterOpen|Solver\.CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance)$'
