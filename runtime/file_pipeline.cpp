@@ -311,7 +311,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   // new size is not a valid frame of the layout, the pools would exceed
   // --max-memory, --export-warp describes one source size), the old state
   // stays and this and every later frame is fitted into the old size.
-  int64_t reopened = 0, refused_reopens = 0;
+  int64_t reopened = 0;
   std::string refused_why;
   auto reopen_for_new_size = [&]() -> Status {
     const Size new_size = readers[0].pending_size();
@@ -339,7 +339,6 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     } else {
       readers[0].fit_new_size();
       retargeter.reset();  // flushed: take input again, under the old size
-      ++refused_reopens;
       if (refused_why.empty()) refused_why = s.message();
     }
     return decode.resume();
