@@ -88,6 +88,34 @@ SR_SOLVER_CLONES double update_wnorm2(double* __restrict u, double* __restrict r
   return (s0 + s1) + (s2 + s3);
 }
 
+// CG's next search direction p = z + beta p (element-wise, cloned).
+SR_SOLVER_CLONES void next_direction(double* __restrict p, const double* __restrict z, double beta, int n) {
+  for (int i = 0; i < n; ++i) p[i] = z[i] + beta * p[i];
+}
+
+// z += z2 and the dot product r'z of the result, in the lanes of dot_n (same
+// bits as the two loops one after the other).
+SR_SOLVER_CLONES double add_dot(double* __restrict z, const double* __restrict z2, const double* __restrict r,
+                                int n) {
+  double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    z[i] += z2[i];
+    z[i + 1] += z2[i + 1];
+    z[i + 2] += z2[i + 2];
+    z[i + 3] += z2[i + 3];
+    s0 += r[i] * z[i];
+    s1 += r[i + 1] * z[i + 1];
+    s2 += r[i + 2] * z[i + 2];
+    s3 += r[i + 3] * z[i + 3];
+  }
+  for (; i < n; ++i) {
+    z[i] += z2[i];
+    s0 += r[i] * z[i];
+  }
+  return (s0 + s1) + (s2 + s3);
+}
+
 }  // namespace
 
 // Preconditioned CG on the free unknowns (the eliminated ones stay at their
@@ -130,8 +158,8 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
     return 0;
   }
   if (res <= tol) return 0;
-  apply_preconditioner(r, z);
-  double rz = dot_n(r, z, n);
+  double rz;
+  precondition(r, z, &rz);
   for (int i = 0; i < n; ++i) p[i] = z[i];
   int it = 0;
   while (it < budget) {
@@ -149,11 +177,11 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
       break;
     }
     if (res <= tol) break;
-    apply_preconditioner(r, z);
-    const double rz_new = dot_n(r, z, n);
+    double rz_new;
+    precondition(r, z, &rz_new);
     const double beta = rz_new / rz;
     rz = rz_new;
-    for (int i = 0; i < n; ++i) p[i] = z[i] + beta * p[i];
+    next_direction(p, z, beta, n);
   }
   *residual = res;
   return it;
@@ -164,15 +192,21 @@ void WarpSolver::precond_setup() {
   if (s_.preconditioner == WarpSolverSettings::Preconditioner::kTwoLevel) coarse_setup();
 }
 
-void WarpSolver::apply_preconditioner(const double* r, double* z) {
+void WarpSolver::apply_preconditioner(const double* r, double* z) { precondition(r, z, nullptr); }
+
+// z = M^-1 r and, with rz, the dot product r'z in the lanes of dot_n (for
+// the two-level cycle fused into its last pass over z).
+void WarpSolver::precondition(const double* r, double* z, double* rz) {
   switch (s_.preconditioner) {
     case WarpSolverSettings::Preconditioner::kJacobi: {
       const double* wd = inv_sqrt_diag_.data();
       for (int i = 0; i < length_; ++i) z[i] = r[i] * wd[i];
+      if (rz != nullptr) *rz = dot_n(r, z, length_);
       return;
     }
     case WarpSolverSettings::Preconditioner::kTimeLine:
       time_line_apply(r, z);
+      if (rz != nullptr) *rz = dot_n(r, z, length_);
       return;
     case WarpSolverSettings::Preconditioner::kTwoLevel: {
       // Symmetric two-level cycle: time-line smoothing, coarse correction on
@@ -185,29 +219,19 @@ void WarpSolver::apply_preconditioner(const double* r, double* z) {
       time_line_apply(r, z);
       local_residual(z, r, t);  // t = fr (r - A_s z)
       for (int i = 0; i < coarse_n_; ++i) cv[i] = 0;
-      // Restriction. A run of nodes in one aggregate (a row of it) is summed
-      // in a register: the same additions in the same order as adding into
-      // cv node by node, without the store-to-load chain.
-      {
-        const int* agg = node_agg_.data();
-        int cur = -1;
-        double acc = 0;
-        for (int i = 0; i < length_; ++i) {
-          const int a = agg[i];
-          if (a < 0) continue;
-          if (a != cur) {
-            if (cur >= 0) cv[cur] = acc;
-            cur = a;
-            acc = cv[a];
-          }
-          acc += t[i];
-        }
-        if (cur >= 0) cv[cur] = acc;
+      // Restriction, per block (the aggregate of vertex v is the same in
+      // every frame and eye, v_agg_, offset by the block's first aggregate),
+      // each row's run of one aggregate summed in a register: the same
+      // additions in the same order as adding into cv node by node in index
+      // order. Frames past a short window are skipped: fr is 0 there, so
+      // they only added +-0 to a +0.
+      const int per_frame = nac_ * nar_;
+      for (int f = 0; f < frames_; ++f) {
+        for (int e = 0; e < eyes_; ++e) restrict_block(cv + f * per_frame, t + x_index(f, e, 0));
+        restrict_block(cv + (window_ + f) * per_frame, t + y_index(f, 0));
       }
       coarse_solve(cv);
-      // Prolongation, per frame block: the aggregate of vertex v is the same
-      // in every frame and eye (v_agg_), offset by the block's first aggregate.
-      const int per_frame = nac_ * nar_;
+      // Prolongation, per frame block, with the same aggregate map.
       for (int f = 0; f < frames_; ++f) {
         for (int e = 0; e < eyes_; ++e) {
           const int n0 = x_index(f, e, 0);
@@ -219,8 +243,27 @@ void WarpSolver::apply_preconditioner(const double* r, double* z) {
       local_residual(z, r, t);
       double* z2 = tl_z_.data();
       time_line_apply(t, z2);
-      for (int i = 0; i < length_; ++i) z[i] += z2[i];
+      // z += z2, fused with CG's r'z.
+      if (rz != nullptr)
+        *rz = add_dot(z, z2, r, length_);
+      else
+        for (int i = 0; i < length_; ++i) z[i] += z2[i];
       return;
+    }
+  }
+}
+
+// One block's restriction (above): cv (the block's first aggregate) +=
+// t over the runs of agg_col_start_ in every row.
+void WarpSolver::restrict_block(double* cv, const double* t) const {
+  const int* cs = agg_col_start_.data();
+  for (int r = 0; r < nr_; ++r) {
+    double* cvr = cv + agg_r_[r] * nac_;
+    const double* tr = t + r * nc_;
+    for (int a = 0; a < nac_; ++a) {
+      double acc = cvr[a];
+      for (int c = cs[a]; c < cs[a + 1]; ++c) acc += tr[c];
+      cvr[a] = acc;
     }
   }
 }
@@ -268,6 +311,41 @@ void band_cholesky(double* band, int n, int bw) {
   }
 }
 
+// Column j of band_cholesky above, updating rows j+1 .. min(i_last, j + bw).
+inline void band_cholesky_column(double* band, int j, int i_last, int bw) {
+  const int w1 = bw + 1;
+  double* lj = band + static_cast<std::size_t>(j) * w1;
+  if (!(lj[0] > 0)) {
+    for (int k = 1; k < w1; ++k) lj[k] = 0;
+    lj[0] = 1;
+  }
+  const int lenj = std::min(j, bw);
+  const double djj = lj[0] - dot4(lj + 1, lj + 1, 0, lenj);
+  const double ljj = std::sqrt(std::max(djj, 1e-300));
+  lj[0] = ljj;
+  const int i1 = std::min(i_last, j + bw);
+  for (int i = j + 1; i <= i1; ++i) {
+    double* li = band + static_cast<std::size_t>(i) * w1;
+    const int len = j - std::max(0, i - bw);
+    li[i - j] = (li[i - j] - dot4(li + (i - j) + 1, lj + 1, 0, len)) / ljj;
+  }
+}
+
+// band_cholesky for a matrix of two uncoupled halves [0, h) and [h, 2h) (the
+// coarse x and y aggregates: the stencil has no x-y coupling), h >= bw, the
+// columns of both halves interleaved: two independent chains of dependent
+// square roots, divisions and dot products at once instead of one after the
+// other. The same bits as band_cholesky on the whole band: its entries
+// coupling the halves are +0 there (zero in A, and every product in their
+// sums has a +0 factor), so not writing them leaves the +0 of the assembly,
+// and every other entry is computed by the same operations.
+void band_cholesky_halves(double* band, int h, int bw) {
+  for (int j = 0; j < h; ++j) {
+    band_cholesky_column(band, j, h - 1, bw);
+    band_cholesky_column(band, h + j, 2 * h - 1, bw);
+  }
+}
+
 }  // namespace
 
 // Galerkin coarse operator of the stencil part for piecewise-constant
@@ -276,9 +354,14 @@ void band_cholesky(double* band, int n, int bw) {
 // sum of its diagonals minus twice its internal edges. Nearest-neighbour
 // boxes, so it is banded with bandwidth one frame of aggregates.
 void WarpSolver::coarse_setup() {
+  coarse_assemble(coarse_band_.data());
+  band_cholesky_halves(coarse_band_.data(), coarse_n_ / 2, coarse_bw_);
+}
+
+// The Galerkin band (above) into band, coarse_n_ x (bw + 1), unfactored.
+void WarpSolver::coarse_assemble(double* band) const {
   const int bw = coarse_bw_, w1 = bw + 1;
-  double* band = coarse_band_.data();
-  std::fill(coarse_band_.begin(), coarse_band_.begin() + static_cast<std::size_t>(coarse_n_) * w1, 0.0);
+  std::fill(band, band + static_cast<std::size_t>(coarse_n_) * w1, 0.0);
   const double* fr = free_.data();
   const int ev = eyes_ * nv_;
   auto couple = [&](int i, int j, double w) {
@@ -311,7 +394,6 @@ void WarpSolver::coarse_setup() {
       if (f + 1 < frames_) couple(m, m + nv_, w_t_[m]);
     }
   }
-  band_cholesky(band, coarse_n_, bw);
 }
 
 namespace {
@@ -352,11 +434,72 @@ SR_SOLVER_CLONES void band_backward(const double* __restrict band, double* __res
   }
 }
 
+// The two solves above for a factor of two uncoupled halves [0, h) and [h, 2h)
+// (band_cholesky_halves), the rows of both interleaved: two independent
+// recurrences at once (each row's division and sum wait for the rows just
+// before it). Same bits as band_forward / band_backward on the whole band:
+// forward, the first bw rows of the upper half still sum over the full
+// band width in the same lanes, and the entries there coupling the halves
+// are +0, so their products are +-0 and leave the sums as they are (whether
+// the lower half's x is solved yet or not, as long as it is finite; with a
+// NaN or an Inf the cycle is NaN either way); backward, the upper half's
+// axpys stop at its first row: the ones dropped only subtracted +-0 from
+// the lower half.
+SR_SOLVER_CLONES void band_forward_halves(const double* __restrict band, double* __restrict x, int h, int bw) {
+  const int w1 = bw + 1;
+  auto row = [&](int i) {
+    const double* li = band + static_cast<std::size_t>(i) * w1;
+    const int len = std::min(i, bw);
+    const double* xi = x + i;
+    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    int k = 1;
+    for (; k + 3 <= len; k += 4) {
+      s0 += li[k] * xi[-k];
+      s1 += li[k + 1] * xi[-k - 1];
+      s2 += li[k + 2] * xi[-k - 2];
+      s3 += li[k + 3] * xi[-k - 3];
+    }
+    for (; k <= len; ++k) s0 += li[k] * xi[-k];
+    x[i] = (x[i] - ((s0 + s1) + (s2 + s3))) / li[0];
+  };
+  for (int j = 0; j < h; ++j) {
+    row(j);
+    row(h + j);
+  }
+}
+
+SR_SOLVER_CLONES void band_backward_halves(const double* __restrict band, double* __restrict x, int h, int bw) {
+  const int w1 = bw + 1;
+  auto row = [&](int i, int first) {
+    const double* li = band + static_cast<std::size_t>(i) * w1;
+    const double xi = x[i] / li[0];
+    x[i] = xi;
+    const int len = std::min(i - first, bw);
+    double* xb = x + i - len;
+    for (int k = 0; k < len; ++k) xb[k] -= li[len - k] * xi;
+  };
+  for (int j = h - 1; j >= 0; --j) {
+    row(h + j, h);
+    row(j, 0);
+  }
+}
+
 }  // namespace
 
 void WarpSolver::coarse_solve(double* x) const {
-  band_forward(coarse_band_.data(), x, coarse_n_, coarse_bw_);
-  band_backward(coarse_band_.data(), x, coarse_n_, coarse_bw_);
+  band_forward_halves(coarse_band_.data(), x, coarse_n_ / 2, coarse_bw_);
+  band_backward_halves(coarse_band_.data(), x, coarse_n_ / 2, coarse_bw_);
+}
+
+// The coarse level done plainly: the Galerkin band assembled again, factored
+// and solved row after row over the whole band (band_cholesky, band_forward,
+// band_backward), for the test of the interleaved kernels. Allocates.
+void WarpSolver::solve_coarse_reference(double* x) const {
+  std::vector<double> band(static_cast<std::size_t>(coarse_n_) * (coarse_bw_ + 1));
+  coarse_assemble(band.data());
+  band_cholesky(band.data(), coarse_n_, coarse_bw_);
+  band_forward(band.data(), x, coarse_n_, coarse_bw_);
+  band_backward(band.data(), x, coarse_n_, coarse_bw_);
 }
 
 // Time-line preconditioner: for every grid vertex, the exact inverse of the

@@ -158,6 +158,8 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
     v->assign(static_cast<std::size_t>(max_objects), 0);
   edge_obj_c_.assign(n, max_objects);
   edge_obj_r_.assign(n, max_objects);
+  for (std::vector<int32_t>* v : {&obj_run_c_, &obj_run_r_})
+    v->assign(static_cast<std::size_t>(eyes_) * window_ * 2 * (nv_ + 1), 0);
   stiff_.assign(static_cast<std::size_t>(eyes_) * window_ * nq_, 1.0f);
   content_boost_.assign(2 * static_cast<std::size_t>(window_), 1.0f);
   anchor_x_.assign(static_cast<std::size_t>(eyes_) * nv_, 0.0);
@@ -171,6 +173,8 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   agg_r_.resize(nr_);
   for (int c = 0; c < nc_; ++c) agg_c_[c] = c * nac_ / nc_;
   for (int r = 0; r < nr_; ++r) agg_r_[r] = r * nar_ / nr_;
+  agg_col_start_.assign(static_cast<std::size_t>(nac_) + 1, nc_);
+  for (int c = nc_ - 1; c >= 0; --c) agg_col_start_[agg_c_[c]] = c;
   const int per_frame = nac_ * nar_;
   coarse_n_ = 2 * window_ * per_frame;
   coarse_bw_ = per_frame;
@@ -411,6 +415,27 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
     objects_[slot].rep_x = n;
     objects_[slot].rep_dir = dir;
   }
+
+  // The owners as runs per block (header: obj_run_c_), for apply_objects.
+  // The owners are final here (the carried-over edges above change only
+  // which edge is C).
+  for (int f = 0; f < frames_; ++f)
+    for (int e = 0; e < eyes_; ++e) {
+      const int n0 = x_index(f, e, 0);
+      const std::size_t b = static_cast<std::size_t>(f * eyes_ + e) * 2 * (nv_ + 1);
+      for (int dir = 0; dir < 2; ++dir) {
+        const int32_t* own = (dir == 0 ? edge_obj_c_ : edge_obj_r_).data() + n0;
+        int32_t* run = (dir == 0 ? obj_run_c_ : obj_run_r_).data() + b;
+        int k = 0;
+        for (int v = 0; v < nv_; ++v)
+          if (v == 0 || own[v] != own[v - 1]) {
+            run[2 * k] = v;
+            run[2 * k + 1] = own[v];
+            ++k;
+          }
+        run[2 * k] = nv_;
+      }
+    }
 
   // Similarities T (clarification 5), from the undeformed edges: an edge along
   // c is (cw, 0), along r (0, ch); T = e_j / C as complex numbers.
@@ -682,6 +707,44 @@ SR_SOLVER_CLONES void object_pull(double* __restrict ox, double* __restrict oy, 
   }
 }
 
+// Eq. 2's gather over one block, edges along one direction (offset off: 1
+// along c, nc along r): slot o of sc (8 doubles per object) accumulates
+// sum_j w_j (u(j + off) - u(j)) for x in sc[8 o] and y in sc[8 o + 1], run
+// by run (run: the owner list of the block, header obj_run_c_), each run's
+// sum in registers.
+void gather_runs(double* __restrict sc, const int32_t* __restrict run, const double* __restrict w,
+                 const double* __restrict ux, const double* __restrict uy, int off, int nv) {
+  for (int k = 0; run[2 * k] < nv; ++k) {
+    double* s = sc + 8 * static_cast<std::size_t>(run[2 * k + 1]);
+    double gx = s[0], gy = s[1];
+    const int v1 = run[2 * k + 2];
+    for (int v = run[2 * k]; v < v1; ++v) {
+      const double wv = w[v];
+      gx += wv * (ux[v + off] - ux[v]);
+      gy += wv * (uy[v + off] - uy[v]);
+    }
+    s[0] = gx;
+    s[1] = gy;
+  }
+}
+
+// Eq. 2's scatter values over one block, one direction: ex[v] = w[v] tc[0],
+// ey[v] = w[v] tc[1] with tc = the owner's T C (sc + 8 o + 4 or + 6), run by
+// run: a broadcast product per run, vectorised (the per-edge form was one
+// indexed read and four scalar stores per vertex, store-bound).
+SR_SOLVER_CLONES void scatter_runs(double* __restrict ex, double* __restrict ey, const double* __restrict tc,
+                                   const int32_t* __restrict run, const double* __restrict w, int nv) {
+  for (int k = 0; run[2 * k] < nv; ++k) {
+    const double* t = tc + 8 * static_cast<std::size_t>(run[2 * k + 1]);
+    const double tx = t[0], ty = t[1];
+    const int v1 = run[2 * k + 2];
+    for (int v = run[2 * k]; v < v1; ++v) {
+      ex[v] = w[v] * tx;
+      ey[v] = w[v] * ty;
+    }
+  }
+}
+
 }  // namespace
 
 // Eq. 2's cross terms -2 w_j e_j' T_j C: per object a rank-4 correction,
@@ -695,46 +758,18 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
     for (int k = 0; k < 4; ++k) sc[8 * o + k] = 0;
   for (int k = 0; k < 8; ++k) sc[8 * dummy + k] = 0;
   const int nc = nc_;
-  // Gather. Runs of edges with one owner (most of a row) are summed in
-  // registers and stored when the owner changes: the same additions in the
-  // same order as adding into the slot edge by edge, without the chain of
-  // store-to-load round trips through memory.
+  // Gather. The runs of edges with one owner (assemble) are summed in
+  // registers and stored when the run ends: the same additions in the same
+  // order as adding into the slot edge by edge (per slot: frame, eye, then
+  // vertex order), without the chain of store-to-load round trips through
+  // memory or a branch per edge.
+  const std::size_t run_stride = 2 * static_cast<std::size_t>(nv_ + 1);
   for (int f = 0; f < frames_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       const int n0 = x_index(f, e, 0), m0 = y_index(f, 0);
-      const int32_t* oc = edge_obj_c_.data() + n0;
-      const int32_t* orr = edge_obj_r_.data() + n0;
-      const double* wcp = edge_w_c_.data() + n0;
-      const double* wrp = edge_w_r_.data() + n0;
-      const double* ux = u + n0;
-      const double* uy = u + m0;
-      int hc = oc[0], vc = orr[0];
-      double h0 = sc[8 * hc], h1 = sc[8 * hc + 1], v0 = sc[8 * vc + 2], v1 = sc[8 * vc + 3];
-      for (int v = 0; v < nv_; ++v) {
-        if (oc[v] != hc) {
-          sc[8 * hc] = h0;
-          sc[8 * hc + 1] = h1;
-          hc = oc[v];
-          h0 = sc[8 * hc];
-          h1 = sc[8 * hc + 1];
-        }
-        if (orr[v] != vc) {
-          sc[8 * vc + 2] = v0;
-          sc[8 * vc + 3] = v1;
-          vc = orr[v];
-          v0 = sc[8 * vc + 2];
-          v1 = sc[8 * vc + 3];
-        }
-        const double wc = wcp[v], wr = wrp[v];
-        h0 += wc * (ux[v + 1] - ux[v]);
-        h1 += wc * (uy[v + 1] - uy[v]);
-        v0 += wr * (ux[v + nc] - ux[v]);
-        v1 += wr * (uy[v + nc] - uy[v]);
-      }
-      sc[8 * hc] = h0;
-      sc[8 * hc + 1] = h1;
-      sc[8 * vc + 2] = v0;
-      sc[8 * vc + 3] = v1;
+      const std::size_t b = static_cast<std::size_t>(f * eyes_ + e) * run_stride;
+      gather_runs(sc, obj_run_c_.data() + b, edge_w_c_.data() + n0, u + n0, u + m0, 1, nv_);
+      gather_runs(sc + 2, obj_run_r_.data() + b, edge_w_r_.data() + n0, u + n0, u + m0, nc, nv_);
     }
   const int ev = eyes_ * nv_;
   for (int o = 0; o < nobj; ++o) {
@@ -759,8 +794,8 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
     out[m + off] -= gy;
     out[m] += gy;
   }
-  // Scatter of w_j T_j C, per block: the edge values first (an indexed
-  // read per edge), then the pull.
+  // Scatter of w_j T_j C, per block: the edge values first (per run of one
+  // owner, a broadcast product), then the pull.
   double* hx = obj_pull_.data() + nc;
   double* hy = hx + (nv_ + nc);
   double* vx = hy + (nv_ + nc);
@@ -768,18 +803,9 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
   for (int f = 0; f < frames_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       const int n0 = x_index(f, e, 0), m0 = y_index(f, 0);
-      const int32_t* oc = edge_obj_c_.data() + n0;
-      const int32_t* orr = edge_obj_r_.data() + n0;
-      const double* wcp = edge_w_c_.data() + n0;
-      const double* wrp = edge_w_r_.data() + n0;
-      for (int v = 0; v < nv_; ++v) {
-        const double* hc = sc + 8 * oc[v] + 4;
-        const double* vc = sc + 8 * orr[v] + 6;
-        hx[v] = wcp[v] * hc[0];
-        hy[v] = wcp[v] * hc[1];
-        vx[v] = wrp[v] * vc[0];
-        vy[v] = wrp[v] * vc[1];
-      }
+      const std::size_t b = static_cast<std::size_t>(f * eyes_ + e) * run_stride;
+      scatter_runs(hx, hy, sc + 4, obj_run_c_.data() + b, edge_w_c_.data() + n0, nv_);
+      scatter_runs(vx, vy, sc + 6, obj_run_r_.data() + b, edge_w_r_.data() + n0, nv_);
       object_pull(out + n0, out + m0, hx, hy, vx, vy, nv_, nc);
     }
 }
@@ -787,6 +813,72 @@ void WarpSolver::apply_objects(const double* u, double* out) const {
 void WarpSolver::apply_operator(const double* u, double* out) const {
   apply_local(u, out);
   apply_objects(u, out);
+}
+
+// The operator with Eq. 2's cross terms written plainly, edge by edge: the
+// gather adds into the owner's slot edge by edge, the scatter adds w_j T_j C
+// into both ends of every edge (the order the pull form of apply_objects
+// reproduces). The reference for apply_operator (the same bits).
+void WarpSolver::apply_operator_reference(const double* u, double* out) const {
+  apply_local(u, out);
+  const int nobj = static_cast<int>(objects_.size());  // every slot, the dummy included
+  std::vector<double> sc(static_cast<std::size_t>(nobj) * 8, 0.0);
+  const int nc = nc_, ev = eyes_ * nv_;
+  for (int f = 0; f < frames_; ++f)
+    for (int e = 0; e < eyes_; ++e)
+      for (int v = 0; v < nv_; ++v) {
+        const int n = x_index(f, e, v), m = y_index(f, v);
+        double* h = &sc[8 * static_cast<std::size_t>(edge_obj_c_[n])];
+        double* g = &sc[8 * static_cast<std::size_t>(edge_obj_r_[n]) + 2];
+        h[0] += edge_w_c_[n] * (u[n + 1] - u[n]);
+        h[1] += edge_w_c_[n] * (u[m + 1] - u[m]);
+        g[0] += edge_w_r_[n] * (u[n + nc] - u[n]);
+        g[1] += edge_w_r_[n] * (u[m + nc] - u[m]);
+      }
+  for (int o = 0; o < object_count_; ++o) {
+    const Object& ob = objects_[o];
+    double* s = &sc[8 * static_cast<std::size_t>(o)];
+    if (ob.rep_x < 0) {
+      s[4] = s[5] = s[6] = s[7] = 0;
+      continue;
+    }
+    const int n = ob.rep_x, off = ob.rep_dir == 0 ? 1 : nc;
+    const int m = y_index((n - pad_) / ev, (n - pad_) % nv_);
+    const double dx = u[n + off] - u[n], dy = u[m + off] - u[m];
+    const double gx = ob.ph * s[0] + ob.qh * s[1] + ob.pv * s[2] + ob.qv * s[3];
+    const double gy = -ob.qh * s[0] + ob.ph * s[1] - ob.qv * s[2] + ob.pv * s[3];
+    s[4] = ob.ph * dx - ob.qh * dy;
+    s[5] = ob.qh * dx + ob.ph * dy;
+    s[6] = ob.pv * dx - ob.qv * dy;
+    s[7] = ob.qv * dx + ob.pv * dy;
+    out[n + off] -= gx;
+    out[n] += gx;
+    out[m + off] -= gy;
+    out[m] += gy;
+  }
+  for (int o = object_count_; o < nobj; ++o)
+    for (int k = 4; k < 8; ++k) sc[8 * static_cast<std::size_t>(o) + k] = 0;
+  for (int f = 0; f < frames_; ++f)
+    for (int e = 0; e < eyes_; ++e)
+      for (int v = 0; v < nv_; ++v) {
+        const int n = x_index(f, e, v), m = y_index(f, v);
+        const double* h = &sc[8 * static_cast<std::size_t>(edge_obj_c_[n]) + 4];
+        const double* g = &sc[8 * static_cast<std::size_t>(edge_obj_r_[n]) + 6];
+        const double hx = edge_w_c_[n] * h[0], hy = edge_w_c_[n] * h[1];
+        const double gx = edge_w_r_[n] * g[0], gy = edge_w_r_[n] * g[1];
+        out[n] += hx;
+        out[m] += hy;
+        if (v + 1 < nv_) {  // the block's last edge value is zero, and its end is in the next block
+          out[n + 1] -= hx;
+          out[m + 1] -= hy;
+        }
+        out[n] += gx;
+        out[m] += gy;
+        if (v + nc < nv_) {
+          out[n + nc] -= gx;
+          out[m + nc] -= gy;
+        }
+      }
 }
 
 void WarpSolver::apply_masked(const double* u, double* out) const {

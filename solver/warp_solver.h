@@ -130,6 +130,10 @@ class WarpSolver {
   int vector_length() const { return length_; }
   // out = A u (matrix-free stencil + object terms), not masked.
   void apply_operator(const double* u, double* out) const;
+  // The same product with Eq. 2's gather and scatter written edge by edge
+  // (the plain reference of apply_operator's run-length kernels: the same
+  // bits). Allocates.
+  void apply_operator_reference(const double* u, double* out) const;
   // The same operator assembled as a sparse matrix term by term (allocates),
   // with b and the constant c0 so that energy(u) = u'Au - 2b'u + c0.
   void build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd* b, double* c0) const;
@@ -148,6 +152,10 @@ class WarpSolver {
   // without a free unknown. Allocates (test only).
   int coarse_size() const { return coarse_n_; }
   void solve_coarse(double* x) const { coarse_solve(x); }
+  // The same solve done plainly: the band assembled again, factored and
+  // solved row by row over the whole band, not as two interleaved halves
+  // (the reference for solve_coarse: the same bits). Allocates.
+  void solve_coarse_reference(double* x) const;
   void apply_coarse_reference(const double* x, double* out) const;
   // The two-level cycle written plainly (masks multiplied in, no fused or
   // vectorised kernels): the reference for apply_preconditioner. Allocates.
@@ -164,9 +172,12 @@ class WarpSolver {
   void uniform_start(int f_begin);
   int cg(double tolerance, int budget, double* residual, bool* nan);
   void precond_setup();
+  void precondition(const double* r, double* z, double* rz);  // z = M^-1 r; with rz also r'z
+  void restrict_block(double* cv, const double* t) const;
   void time_line_setup();
   void time_line_apply(const double* r, double* z) const;
   void coarse_setup();
+  void coarse_assemble(double* band) const;
   void coarse_solve(double* rc) const;
   int coarse_index(int i) const;  // aggregate of node i (padded index), -1 if none
   void apply_local(const double* u, double* out) const;
@@ -233,6 +244,13 @@ class WarpSolver {
   std::vector<int32_t> prev_id_, prev_frame_, prev_eye_, prev_v_, prev_dir_;
   int prev_count_ = 0, prev_shift_ = 0;
   std::vector<int32_t> edge_obj_c_, edge_obj_r_;  // per x node: owner of the edge to +1 / +nc (dummy slot if none)
+  // The same owners as runs, per (frame, eye) block b: run k of the edges
+  // along c covers vertices [obj_run_c_[o + 2k], obj_run_c_[o + 2k + 2]) and
+  // belongs to obj_run_c_[o + 2k + 1], o = b * 2 (nv + 1); a run ends where
+  // the owner changes, the list with v = nv. Likewise along r. Built by
+  // assemble(), read by apply_objects() (the scatter of w_j T_j C as
+  // broadcast products, vectorised, instead of one indexed read per edge).
+  std::vector<int32_t> obj_run_c_, obj_run_r_;
   std::vector<double> edge_w_c_, edge_w_r_;  // Eq. 2 weight of that edge (Eq. 4 factor included, 0 for C)
   double c0_ = 0;
   mutable std::vector<double> energy_tmp_;
@@ -252,6 +270,7 @@ class WarpSolver {
   // both eyes together), the Galerkin coarse operator in band storage,
   // factored by banded Cholesky.
   std::vector<int> agg_c_, agg_r_, node_agg_, v_agg_;  // v_agg_: aggregate of vertex v within its frame
+  std::vector<int> agg_col_start_;  // first column of each column aggregate, then nc (agg_c_ is monotone)
   int nac_ = 0, nar_ = 0, coarse_n_ = 0, coarse_bw_ = 0;
   std::vector<double> coarse_band_, coarse_v_, tl_t_, tl_z_;
   // Fixed mode: per frame crop offset on the shrunk axis (shrink frame).

@@ -252,6 +252,46 @@ TEST(SolverKernels, TwoLevelCycleMatchesItsPlainReference) {
     }
 }
 
+// The run-length kernels of Eq. 2's cross terms (gather summed per run of
+// one owner, scatter as broadcast products, the pull) against the operator
+// written edge by edge, and the interleaved coarse factorisation and solves
+// (two uncoupled halves) against the plain row-by-row ones: the same bits,
+// on random input, stereo and mono, full and short windows.
+TEST(SolverKernels, ObjectTermsAndCoarseSolveMatchTheirPlainReferences) {
+  for (int eyes : {2, 1})
+    for (int frames : {12, 7}) {
+      WarpSolverSettings s = default_settings();
+      s.eyes = eyes;
+      s.window = 12;
+      s.stride = 4;
+      Clip clip = make_clip(random_synthetic_scene(s.grid, 11, 5), 16, eyes);
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      WindowReport rep;
+      ASSERT_TRUE(solver.solve(clip.at(0), 12, &rep).is_ok());
+      solver.advance(4);
+      ASSERT_TRUE(solver.solve(clip.at(4), frames, &rep).is_ok());
+      ASSERT_FALSE(rep.fallback);
+      const int n = solver.vector_length();
+      std::mt19937 rng(31 + frames + eyes);
+      std::uniform_real_distribution<double> u(-50, 50);
+      std::vector<double> x(n), fast(n), ref(n);
+      for (int i = 0; i < n; ++i) x[i] = solver.solution()[i] + u(rng);
+      solver.apply_operator(x.data(), fast.data());
+      solver.apply_operator_reference(x.data(), ref.data());
+      for (int i = 0; i < n; ++i) ASSERT_EQ(fast[i], ref[i]) << "eyes " << eyes << " frames " << frames << " node " << i;
+      const int nc = solver.coarse_size();
+      std::vector<double> b(nc), cf(nc), cr(nc);
+      for (int i = 0; i < nc; ++i) b[i] = u(rng);
+      cf = b;
+      cr = b;
+      solver.solve_coarse(cf.data());
+      solver.solve_coarse_reference(cr.data());
+      for (int i = 0; i < nc; ++i)
+        ASSERT_EQ(cf[i], cr[i]) << "eyes " << eyes << " frames " << frames << " aggregate " << i;
+    }
+}
+
 TEST(Solver, IdentityTargetGivesZeroEnergyAndTheIdentityMesh) {
   WarpSolverSettings s = default_settings(640, 360, 640, 360);
   Clip clip = make_clip(random_synthetic_scene(s.grid, 21, 4), 46);
