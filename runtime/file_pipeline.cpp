@@ -514,6 +514,8 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                          {"fallback_coverage", rs.coverage_windows},
                          {"fallback_degenerate", rs.degenerate_windows},
                          {"fold_repairs", rs.fold_repairs},
+                         {"fold_spreads", rs.fold_spreads},
+                         {"fold_spread_px_max", rs.fold_spread_px_max},
                          {"coverage_repairs", rs.coverage_repairs}};
       if (cl.solver_check) stats["solver"]["error_px_max"] = rs.error_px_max;
       nlohmann::json records = nlohmann::json::array();

@@ -315,7 +315,8 @@ Status Retargeter::solve_window(bool final_window) {
   for (int f = 0; f < frames; ++f)
     for (int e = 0; e < eyes; ++e) window_significance_[f * eyes + e] = &slot_at(ready_ + f).significance[e];
   WindowReport report;
-  SR_RETURN_IF_ERROR(solver_->solve(window_significance_.data(), frames, &report));
+  const int emit = final_window ? frames : std::min(settings_.stride, frames);
+  SR_RETURN_IF_ERROR(solver_->solve(window_significance_.data(), frames, &report, emit));
   ++stats_.windows;
   if (report.fallback) ++stats_.fallback_windows;
   if (report.fallback) {
@@ -339,9 +340,10 @@ Status Retargeter::solve_window(bool final_window) {
   stats_.residual_max = std::max(stats_.residual_max, report.relative_residual);
   stats_.error_px_max = std::max(stats_.error_px_max, report.error_px);
   stats_.fold_repairs += report.fold_repairs;
+  stats_.fold_spreads += report.fold_spreads;
+  stats_.fold_spread_px_max = std::max(stats_.fold_spread_px_max, report.fold_spread_px);
   stats_.coverage_repairs += report.coverage_repairs;
 
-  const int emit = final_window ? frames : std::min(settings_.stride, frames);
   for (int f = 0; f < emit; ++f) {
     Slot& slot = slot_at(ready_ + f);
     for (int e = 0; e < eyes; ++e) solver_->get_mesh(f, e, &slot.mesh[e]);

@@ -99,6 +99,10 @@ struct RetargetStats {
   int64_t iterations_total = 0, iterations_max = 0;
   double residual_max = 0, error_px_max = 0;
   int64_t fold_repairs = 0, coverage_repairs = 0;
+  // Windows whose folds were spread apart after the repairs (WindowReport),
+  // and the largest move of a shown vertex that took (output px).
+  int64_t fold_spreads = 0;
+  double fold_spread_px_max = 0;
   int64_t regions_total = 0;  // analysis regions summed over frames
   // Frames the analysis called degenerate (clarification 10), by reason.
   int64_t degenerate_frames_uniform = 0, degenerate_frames_filled = 0;

@@ -39,6 +39,8 @@ constexpr double kContentTol = 0.5;
 constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
 constexpr double kFoldStiffening = 10;
+// spread_folds() may move a vertex inside the crop by this much (output px).
+constexpr double kFoldSpreadMaxPx = 0.5;
 constexpr int kMaxRounds = 12;
 // Fixed mode: the significance centroid track is smoothed by
 // min sum (c_f - raw_f)^2 + mu sum (c_{f+1} - c_f)^2 (a tridiagonal solve).
@@ -484,7 +486,6 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
         for (int c = 0; c < nc_; ++c) {
           const int v = r * nc_ + c;
           const int n = x_index(f, e, v), m = y_index(f, v);
-          const bool boundary_vertex = c == 0 || c == nc_ - 1 || r == 0 || r == nr_ - 1;
           if (c + 1 < nc_) {
             // Eq. 3 E_x edge: (y_i - y_j)^2; k_max along the top and bottom boundary.
             float stiff = 1;
@@ -508,18 +509,26 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
             const Object& ob = objects_[edge_obj_r_[n]];
             rep_w[edge_obj_r_[n]] += edge_w_r_[n] * (ob.pv * ob.pv + ob.qv * ob.qv);
           }
-          // Eq. 3 E_z edges, k_max on the lateral faces of the space-time cube;
-          // frame 0 is tied to the anchor (the last emitted frame) the same way.
-          const double wz = boundary_vertex ? kmax : 1 - alpha;
+          // Eq. 3 E_z edges, k_max on the lateral faces of the space-time cube
+          // for the coordinate normal to the face (x on the left and right
+          // faces, y on the top and bottom ones), as E_x and E_y weight the
+          // straightness of the boundary lines; frame 0 is tied to the anchor
+          // (the last emitted frame) the same way. Along a face a vertex moves
+          // as the interior does: with k_max there too, the top and bottom
+          // rows' x lagged the rows below when a floating boundary retracted
+          // (1.7 px per frame on the soak clip), and the squeezed corner quads
+          // beside it (cells under a pixel wide) folded: docs/SOLVER.md.
+          const double wz_x = c == 0 || c == nc_ - 1 ? kmax : 1 - alpha;
+          const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
           if (f + 1 < frames_) {
-            w_t_[n] += wz;
-            w_t_[m] += wz;
+            w_t_[n] += wz_x;
+            w_t_[m] += wz_y;
           }
           if (f == 0 && has_anchor_) {
-            extra_[n] += wz;
-            b_[n] += wz * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
-            extra_[m] += wz;
-            b_[m] += wz * anchor_y_[v];
+            extra_[n] += wz_x;
+            b_[n] += wz_x * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
+            extra_[m] += wz_y;
+            b_[m] += wz_y * anchor_y_[v];
           }
           // Eq. 5 on x; y is one unknown shared by both eyes (clarification 6).
           if (e == 0 && eyes_ == 2) w_e_[n] += 1;
@@ -586,9 +595,10 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
     for (int e = 0; e < eyes_; ++e)
       for (int v = 0; v < nv_; ++v) {
         const int c = v % nc_, r = v / nc_;
-        const double wz = (c == 0 || c == nc_ - 1 || r == 0 || r == nr_ - 1) ? kmax : 1 - alpha;
-        c0_ += wz * anchor_x_[static_cast<std::size_t>(e) * nv_ + v] * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
-        c0_ += wz * anchor_y_[v] * anchor_y_[v];
+        const double wz_x = c == 0 || c == nc_ - 1 ? kmax : 1 - alpha;
+        const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
+        c0_ += wz_x * anchor_x_[static_cast<std::size_t>(e) * nv_ + v] * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
+        c0_ += wz_y * anchor_y_[v] * anchor_y_[v];
       }
 
   // ---- Diagonal, elimination mask, fixed values.
@@ -920,7 +930,6 @@ void WarpSolver::build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd
         for (int cc = 0; cc < nc_; ++cc) {
           const int v = r * nc_ + cc;
           const int n = x_index(f, e, v), m = y_index(f, v);
-          const bool bv = cc == 0 || cc == nc_ - 1 || r == 0 || r == nr_ - 1;
           if (cc + 1 < nc_) {
             const float s = stiff_of(r > 0 ? (r - 1) * (nc_ - 1) + cc : -1, r + 1 < nr_ ? r * (nc_ - 1) + cc : -1);
             term((r == 0 || r == nr_ - 1 ? kmax : 1 - alpha) * s, {{m + 1, 1.0}, {m, -1.0}}, 0);
@@ -929,14 +938,16 @@ void WarpSolver::build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd
             const float s = stiff_of(cc > 0 ? r * (nc_ - 1) + cc - 1 : -1, cc + 1 < nc_ ? r * (nc_ - 1) + cc : -1);
             term((cc == 0 || cc == nc_ - 1 ? kmax : 1 - alpha) * s, {{n + nc_, 1.0}, {n, -1.0}}, 0);
           }
-          const double wz = bv ? kmax : 1 - alpha;
+          // k_max on the coordinate normal to a lateral face (assemble()).
+          const double wz_x = cc == 0 || cc == nc_ - 1 ? kmax : 1 - alpha;
+          const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
           if (f + 1 < frames_) {
-            term(wz, {{x_index(f + 1, e, v), 1.0}, {n, -1.0}}, 0);
-            term(wz, {{y_index(f + 1, v), 1.0}, {m, -1.0}}, 0);
+            term(wz_x, {{x_index(f + 1, e, v), 1.0}, {n, -1.0}}, 0);
+            term(wz_y, {{y_index(f + 1, v), 1.0}, {m, -1.0}}, 0);
           }
           if (f == 0 && has_anchor_) {
-            term(wz, {{n, 1.0}}, anchor_x_[static_cast<std::size_t>(e) * nv_ + v]);
-            term(wz, {{m, 1.0}}, anchor_y_[v]);
+            term(wz_x, {{n, 1.0}}, anchor_x_[static_cast<std::size_t>(e) * nv_ + v]);
+            term(wz_y, {{m, 1.0}}, anchor_y_[v]);
           }
           if (e == 0 && eyes_ == 2) term(1.0, {{n, 1.0}, {x_index(f, 1, v), -1.0}}, 0);
         }
@@ -973,7 +984,7 @@ void WarpSolver::build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd
 // ---------------------------------------------------------------------------
 // The window: rounds of solve, coverage, smoothing and fold checks.
 
-Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowReport* report) {
+Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowReport* report, int emitted) {
   if (!open_) return invalid_argument("solver: solve() before open()");
   if (sig == nullptr || report == nullptr || frames < 1 || frames > window_)
     return invalid_argument("solver: solve() needs 1.." + std::to_string(window_) + " frames");
@@ -987,6 +998,7 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   const double t0 = now_ms();
   *report = WindowReport{};
   frames_ = frames;
+  emitted_ = emitted < 0 ? frames : std::min(emitted, frames);
   fallback_ = false;
   info_ = Eigen::Success;
   last_iterations_ = 0;
@@ -1047,12 +1059,19 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
     }
     smooth_and_snap();
     if (find_folds() > 0) {
-      if (report->fold_repairs >= kMaxFoldRepairs) {
+      if (report->fold_repairs < kMaxFoldRepairs) {
+        ++report->fold_repairs;
+        continue;
+      }
+      // The repairs did not take: spread the folded lines apart where that
+      // moves what is shown by at most kFoldSpreadMaxPx, else fall back.
+      double visible_px = 0;
+      if (!spread_folds(&visible_px) || visible_px > kFoldSpreadMaxPx || find_folds() > 0) {
         reason = "fold";
         break;
       }
-      ++report->fold_repairs;
-      continue;
+      report->fold_spreads = 1;
+      report->fold_spread_px = visible_px;
     }
     ok = true;
     break;
@@ -1159,7 +1178,7 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
       // First stiffen that side's Eq. 6 weights (x kContentBoost per round),
       // so the boundary track retracts smoothly through the window; a hard
       // clamp at once forces it back within a frame or two, faster than the
-      // top and bottom rows (k_max z-edges) follow, and folds the corner quads.
+      // squeezed columns beside it follow, and folds the quads between.
       float& boost = content_boost_[static_cast<std::size_t>(f) * 2 + side];
       if (boost < kContentBoostMax) {
         boost *= kContentBoost;
@@ -1260,7 +1279,7 @@ void WarpSolver::smooth_and_snap() {
 int WarpSolver::find_folds() {
   const double min_cross = kMinAreaShare * cw_ * ch_;
   int folds = 0;
-  for (int f = 0; f < frames_; ++f)
+  for (int f = 0; f < emitted_; ++f)
     for (int e = 0; e < eyes_; ++e) {
       float* st = &stiff_[static_cast<std::size_t>(f * eyes_ + e) * nq_];
       for (int r = 0; r + 1 < nr_; ++r)
@@ -1279,6 +1298,90 @@ int WarpSolver::find_folds() {
         }
     }
   return folds;
+}
+
+// The last resort of clarification 4, after kMaxFoldRepairs rounds of local
+// stiffening, on the emitted frames. With levelled rows (level_rows()) every
+// quad has a horizontal top and bottom edge, and its two triangles have the
+// doubled areas h (x10 - x00) and h (x11 - x01), h its row spacing: the mesh
+// is fold-free exactly when the rows' y increase and, along every row, x
+// increases, each by a gap that keeps those areas above kMinAreaShare of a
+// cell. The folds the repairs leave sit beside a boundary: in the margin a
+// floating boundary has squeezed to cells under a pixel wide, where the
+// boundary column retracts faster (Eq. 6, the coverage clamp) than the
+// squeezed columns beside it follow, or a corner quad whose boundary vertex
+// is held on the crop edge. Pushing the values of each line apart, from its
+// middle outward, moves those vertices further out of the crop, where nothing
+// is shown; a floating boundary only ever moves outward (coverage holds), a
+// hard one (pinned) never moves. *visible_px: how far the map changed inside
+// the crop, output pixels. Returns false when a pinned end would have to move.
+bool WarpSolver::spread_folds(double* visible_px) {
+  const bool fixed_mode = s_.mode == WarpSolverSettings::Mode::kFixed;
+  const double min_cross = kMinAreaShare * cw_ * ch_;
+  const double row_gap = std::sqrt(kMinAreaShare) * ch_;
+  std::copy(post_.begin(), post_.end(), u_prev_.begin());  // the positions before, for *visible_px
+  // One line: values p[0], p[step], ... made to increase by >= gap.
+  auto spread = [](double* p, int n, int step, double gap, bool pinned) {
+    const int mid = n / 2;
+    for (int k = mid + 1; k < n; ++k) {
+      const double want = p[(k - 1) * step] + gap;
+      if (!(p[k * step] >= want)) {
+        if (k == n - 1 && pinned) return false;
+        p[k * step] = want;
+      }
+    }
+    for (int k = mid - 1; k >= 0; --k) {
+      const double want = p[(k + 1) * step] - gap;
+      if (!(p[k * step] <= want)) {
+        if (k == 0 && pinned) return false;
+        p[k * step] = want;
+      }
+    }
+    return true;
+  };
+  for (int f = 0; f < emitted_; ++f) {
+    // Rows (y is one value per row after level_rows(): column 0 carries it).
+    if (!spread(&post_[y_index(f, 0)], nr_, nc_, row_gap, horizontal_ || fixed_mode)) return false;
+    for (int r = 0; r < nr_; ++r)
+      for (int c = 1; c < nc_; ++c) post_[y_index(f, r * nc_ + c)] = post_[y_index(f, r * nc_)];
+    // Columns, per eye and row; the gap from the row's smaller spacing.
+    for (int r = 0; r < nr_; ++r) {
+      const double y = post_[y_index(f, r * nc_)];
+      double h = std::numeric_limits<double>::infinity();
+      if (r > 0) h = std::min(h, y - post_[y_index(f, (r - 1) * nc_)]);
+      if (r + 1 < nr_) h = std::min(h, post_[y_index(f, (r + 1) * nc_)] - y);
+      const double gap = 1.01 * min_cross / h;  // 1 % over the bound: rounding
+      for (int e = 0; e < eyes_; ++e)
+        if (!spread(&post_[x_index(f, e, r * nc_)], nc_, 1, gap, !horizontal_ || fixed_mode)) return false;
+    }
+  }
+  // What is shown changes only inside quads that overlap the crop (before or
+  // after), and there by at most the largest move of their four vertices
+  // (the map inside a triangle is an affine blend of its vertices).
+  const double x0 = horizontal_ ? edge_lo_ : 0, x1 = horizontal_ ? edge_hi_ : ws_;
+  const double y0 = horizontal_ ? 0 : edge_lo_, y1 = horizontal_ ? hs_ : edge_hi_;
+  double shown_move = 0;
+  for (int f = 0; f < emitted_; ++f)
+    for (int e = 0; e < eyes_; ++e)
+      for (int r = 0; r + 1 < nr_; ++r)
+        for (int c = 0; c + 1 < nc_; ++c) {
+          double move = 0;
+          bool overlaps = false;
+          for (const std::vector<double>* pos : {&u_prev_, &post_}) {
+            double xa = std::numeric_limits<double>::infinity(), xb = -xa, ya = xa, yb = -xa;
+            for (int k = 0; k < 4; ++k) {
+              const int v = (r + (k >> 1)) * nc_ + c + (k & 1);
+              const double x = (*pos)[x_index(f, e, v)], y = (*pos)[y_index(f, v)];
+              xa = std::min(xa, x), xb = std::max(xb, x), ya = std::min(ya, y), yb = std::max(yb, y);
+              if (pos == &post_)
+                move = std::max(move, std::hypot(x - u_prev_[x_index(f, e, v)], y - u_prev_[y_index(f, v)]));
+            }
+            overlaps |= xa < x1 && xb > x0 && ya < y1 && yb > y0;
+          }
+          if (overlaps) shown_move = std::max(shown_move, move);
+        }
+  *visible_px = shown_move * scale_;
+  return true;
 }
 
 // kFixed (the foil, after Wang et al. 2010): the warp has hard boundaries at

@@ -82,6 +82,11 @@ struct WindowReport {
   int iterations = 0;               // CG iterations, all rounds
   double relative_residual = 0;     // of the last round, the stopping measure above (before the size factor)
   int fold_repairs = 0;             // rounds that stiffened folded quads
+  // 1 when the folds left after the repairs were spread apart instead of
+  // falling back (spread_folds()), with how far that changed the map inside
+  // the crop, in output pixels (at most 0.5, else the window falls back).
+  int fold_spreads = 0;
+  double fold_spread_px = 0;
   int coverage_repairs = 0;         // boundary vertices clamped to the crop edge (clarification 3)
   // Rounds x sides where significant content (w >= T_s) had left the crop
   // (Section III-C's promise): that side's Eq. 6 weights were raised (x30 per
@@ -106,8 +111,13 @@ class WarpSolver {
   // is frame f of the window, eye e, each allocated for settings.grid; the
   // pointers are only read during the call. A failed window is not an error:
   // it falls back to linear and says so in *report. kInvalidArgument only for
-  // bad arguments. No allocation.
-  Status solve(const GridSignificance* const* sig, int frames, WindowReport* report);
+  // bad arguments. No allocation. `emitted`: how many of the window's first
+  // frames the caller will take from it before advance() (-1: all). The no-fold
+  // guarantee (clarification 4) is checked, and repaired, on those: the later
+  // frames are provisional, solved again by the next windows before they are
+  // shown, and a fold there (a boundary that has just started to retract at
+  // the window's end) is not worth a repair round or a fallback.
+  Status solve(const GridSignificance* const* sig, int frames, WindowReport* report, int emitted = -1);
   // Window frame f (0..frames-1), eye e, as a mesh: source = the regular grid
   // over the source eye, output = solved vertices in the warped frame, crop =
   // {0, 0, W', H'} for kFloating, a per-frame crop for kFixed; the linear
@@ -188,6 +198,7 @@ class WarpSolver {
   void apply_masked(const double* u, double* out) const;
   int enforce_coverage(const GridSignificance* const* sig, int* content_clamps);
   int find_folds();
+  bool spread_folds(double* visible_px);
   void level_rows();
   void smooth_and_snap();
   void place_fixed_crops(const GridSignificance* const* sig);
@@ -209,6 +220,7 @@ class WarpSolver {
 
   // Window state.
   int frames_ = 0;  // frames of the current window
+  int emitted_ = 0;  // of them, the first frames the caller takes (solve())
   bool fallback_ = false;
   bool has_anchor_ = false;
   int known_frames_ = 0;  // frames of u_ holding a usable warm start

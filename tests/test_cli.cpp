@@ -309,5 +309,23 @@ TEST(Cli, MalformedProtectIsABadCommandLine) {
   EXPECT_EQ(r.stderr_text.rfind("stereoretarget: error: --protect", 0), 0u) << r.stderr_text;
 }
 
+// Issue 9's soak lost windows to "fold": a floating boundary retracting
+// while the columns beside it lag. This clip (seed 12, a slow pan) had one
+// such window before the fix (fallback_windows 1, fold_repairs 3; docs/
+// SOLVER.md, "Fold repairs that run out"); now every window stays warped and
+// the stats say how the folds were handled.
+TEST(Cli, FloatingWindowsOfThePanningSampleDoNotFallBack) {
+  const std::string dir = test::scratch_dir();
+  const std::string in = make_sample(dir, "--size 320x180 --frames 120 --layout sbs --pan 0.5 --seed 12");
+  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating -o " + dir + "/out.nut --stats-json " + dir +
+                          "/s.json");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const json stats = json::parse(test::read_file(dir + "/s.json"));
+  EXPECT_EQ(stats["frames"], 120);
+  EXPECT_EQ(stats["solver"]["fallback_windows"], 0) << stats["solver"].dump();
+  EXPECT_EQ(stats["solver"]["fallback_list"].size(), 0u);
+  EXPECT_LE(stats["solver"]["fold_spread_px_max"].get<double>(), 0.5);
+}
+
 }  // namespace
 }  // namespace sr

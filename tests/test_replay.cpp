@@ -23,6 +23,13 @@ const ReplayCase kCases[] = {
     {"sbs_letterbox", "--size 320x180 --frames 12 --layout sbs --objects 3 --pan 1.5 --seed 3", "--in-layout sbs --aspect 4:3 --method letterbox"},
     {"tabhalf_linear_wide", "--size 320x180 --frames 8 --layout tab-half --objects 2 --seed 4", "--in-layout tab-half --aspect 21:9 --method linear"},
     {"sbshalf_crop_right", "--size 320x180 --frames 8 --layout sbs-half --objects 2 --cuts 1 --seed 5", "--in-layout sbs-half --aspect 1:1 --method crop --out-layout right"},
+    {"sbs_nonlinear", "--size 320x180 --frames 12 --layout sbs --objects 3 --pan 1.5 --seed 3", "--in-layout sbs --aspect 4:3 --method nonlinear"},
+    {"sbs_widezoom", "--size 320x180 --frames 12 --layout sbs --objects 3 --pan 1.5 --seed 3", "--in-layout sbs --aspect 4:3 --method widezoom"},
+    // The warps: several windows (W = 30, S = 8) and a scene cut, so the
+    // warm start, the anchor and a cold restart are all in the bits.
+    {"sbs_floating", "--size 320x180 --frames 48 --layout sbs --objects 3 --pan 1.5 --cuts 1 --seed 3", "--in-layout sbs --aspect 4:3 --method floating"},
+    {"sbs_fixed", "--size 320x180 --frames 48 --layout sbs --objects 3 --pan 1.5 --cuts 1 --seed 3", "--in-layout sbs --aspect 4:3 --method fixed"},
+    {"tab_floating_wide", "--size 320x180 --frames 40 --layout tab --objects 2 --seed 4", "--in-layout tab --aspect 21:9 --method floating"},
 };
 
 std::string make_clip(const std::string& dir, const ReplayCase& c) {

@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <new>
 #include <random>
@@ -73,11 +74,11 @@ std::vector<WindowReport> run_clip(WarpSolver& solver, const WarpSolverSettings&
   int start = 0;
   while (start < frames) {
     const int n = std::min(s.window, frames - start);
-    WindowReport rep;
-    EXPECT_TRUE(solver.solve(clip.at(start), n, &rep).is_ok());
-    reports.push_back(rep);
     const bool last = start + n >= frames;
     const int emitted = last ? n : s.stride;
+    WindowReport rep;
+    EXPECT_TRUE(solver.solve(clip.at(start), n, &rep, emitted).is_ok());
+    reports.push_back(rep);
     for (int f = 0; f < emitted; ++f) emit(start + f, solver, f);
     solver.advance(emitted);
     start += emitted;
@@ -664,6 +665,58 @@ TEST(Solver, CoverageNoFoldAndLevelRowsOnEveryFrame) {
               << "seed " << seed << " row " << r << " column " << c;
     });
     for (const WindowReport& r : reps) EXPECT_FALSE(r.fallback) << "seed " << seed << " " << r.fallback_reason;
+  }
+}
+
+// The scene of the soak's fallbacks (issue 9): salient content arriving at an
+// edge the boundary has floated far out from. Objects enter from the right
+// while the right boundary floats (the content it saw was far from it), so
+// the boundary has to retract within a window. Every window stays warped,
+// every emitted frame covered and unfolded, and the entering object is
+// brought inside the crop. (A property test: this synthetic significance
+// passed before the fix too; the analysis' significance of
+// Cli.FloatingWindowsOfThePanningSampleDoNotFallBack is what folded.)
+TEST(Solver, SalientObjectEnteringAtAFloatedEdgeStaysWarped) {
+  for (int variant = 0; variant < 3; ++variant) {
+    WarpSolverSettings s = default_settings();
+    SyntheticScene scene;
+    scene.grid = s.grid;
+    scene.objects.push_back({170, 180, 90, 120, 0, 0, 1.0f, 1});
+    // Enters at about frame 10 (+- the variant), fast: 3-5 px per frame.
+    const double speed = 3 + variant;
+    scene.objects.push_back({640 + 25 + 10 * speed + 10.0 * variant, 90 + 60.0 * variant, 25, 35, -speed, 0, 1.0f, 2});
+    Clip clip = make_clip(scene, 90);
+    WarpSolver solver;
+    ASSERT_TRUE(solver.open(s).is_ok());
+    WarpMesh left, right;
+    int frames_seen = 0;
+    double past_max = 0;  // how far significant content lies outside the crop, px
+    auto reps = run_clip(solver, s, clip, 90, [&](int frame, WarpSolver& sv, int f) {
+      sv.get_mesh(f, 0, &left);
+      sv.get_mesh(f, 1, &right);
+      expect_covered_and_unfolded(left, s.target_width, s.target_height);
+      expect_covered_and_unfolded(right, s.target_width, s.target_height);
+      ++frames_seen;
+      if (frame < 30) return;  // the object is still entering the source
+      const GridSignificance& g = clip.sig[static_cast<std::size_t>(frame) * 2];
+      for (int r = 0; r < left.rows; ++r)
+        for (int c = 0; c < left.cols; ++c) {
+          if (g.quad_significance[r * left.cols + c] < 0.5f) continue;
+          for (int k = 0; k < 4; ++k) {
+            const float x = left.output[left.vertex_index(c + (k & 1), r + (k >> 1))].x;
+            past_max = std::max({past_max, -static_cast<double>(x), x - static_cast<double>(s.target_width)});
+          }
+        }
+    });
+    EXPECT_LE(past_max, 1.0) << "variant " << variant;
+    EXPECT_EQ(frames_seen, 90);
+    int spreads = 0;
+    for (const WindowReport& r : reps) {
+      EXPECT_FALSE(r.fallback) << "variant " << variant << ": " << r.fallback_reason;
+      EXPECT_LE(r.fold_spread_px, 0.5);
+      spreads += r.fold_spreads;
+    }
+    std::printf("variant %d: %zu windows, %d fold spreads, content past the crop %.2f px\n", variant, reps.size(), spreads, past_max);
   }
 }
 
