@@ -84,6 +84,22 @@ TEST(AnalysisKernels, SegmenterMatchesReferenceOtherSettings) {
   compare_segmenters(ss, 12);
 }
 
+// Weights that saturate the last bin (luma 8/4 and saliency 4/4 per level:
+// up to 5100 quarter levels), and a large minimum size with a small k, so
+// most FH components are small: the small-component pass (its edges
+// collected from the weight arrays, then sorted) does most of the work.
+TEST(AnalysisKernels, SegmenterMatchesReferenceSaturatedAndManySmall) {
+  SegmenterSettings ss;
+  ss.width = 80, ss.height = 45;
+  ss.luma_weight_q = 8, ss.saliency_weight_q = 4;
+  compare_segmenters(ss, 21);
+  ss.luma_weight_q = 2, ss.saliency_weight_q = 0;
+  ss.k = 40, ss.min_size = 300;
+  compare_segmenters(ss, 22);
+  ss.stereo = false;
+  compare_segmenters(ss, 23);
+}
+
 TEST(AnalysisKernels, BoxDownscalerMatchesReference) {
   std::mt19937 rng(5);
   std::uniform_int_distribution<int> u8(0, 255);

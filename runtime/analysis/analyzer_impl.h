@@ -51,6 +51,7 @@ struct SignificanceAnalyzer::Impl {
   std::vector<uint32_t> hist_n, hist_y, hist_u, hist_v;
   std::vector<int32_t> occupied;
   std::vector<float> bin_contrast;
+  std::vector<uint16_t> colour_bin;  // per analysis pixel: its colour bin (colour_cue)
   std::vector<uint32_t> value_hist;  // scratch histogram for percentiles
 
   analysis::VolumeSegmenter segmenter;

@@ -278,7 +278,16 @@ inline int quantile_bin(float v) { return std::clamp(static_cast<int>(v * kQuant
 
 void histogram_quantiles(const float* values, int count, const double* q, int nq, uint32_t* h, float* out) {
   std::fill(h, h + 4 * kQuantileBins, 0u);
+  // The bins of a block of values first (a loop that vectorises: the same
+  // quantile_bin per value), then the four interleaved increments.
+  constexpr int kBlock = 256;
+  int32_t bins[kBlock];
   int i = 0;
+  for (; i + kBlock <= count; i += kBlock) {
+    for (int k = 0; k < kBlock; ++k) bins[k] = quantile_bin(values[i + k]);
+    for (int k = 0; k < kBlock; k += 4)
+      ++h[bins[k]], ++h[kQuantileBins + bins[k + 1]], ++h[2 * kQuantileBins + bins[k + 2]], ++h[3 * kQuantileBins + bins[k + 3]];
+  }
   for (; i + 4 <= count; i += 4) {
     ++h[quantile_bin(values[i])], ++h[kQuantileBins + quantile_bin(values[i + 1])];
     ++h[2 * kQuantileBins + quantile_bin(values[i + 2])], ++h[3 * kQuantileBins + quantile_bin(values[i + 3])];

@@ -23,6 +23,7 @@
 // ReferenceVolumeSegmenter (segmentation_ref.h) is the plain version of the
 // same algorithm; tests/test_analysis_kernels.cpp checks both give the same
 // labels and ids on random input.
+#include <algorithm>
 #include <cstdint>
 #include <cstdlib>
 #include <vector>
@@ -71,13 +72,24 @@ class VolumeSegmenter {
 
  private:
   // Union-find: parent_ alone (a dense int32 array that stays in cache: the
-  // lookups walk it), and the fields the FH pass reads of the two roots of
-  // every edge together in one 12-byte record.
-  struct Node {
+  // lookups walk it), and everything the FH pass reads and writes of the
+  // two roots of an edge in one aligned 16-byte record (one cache line per
+  // root). The pixels of this frame in a component are not stored: a
+  // component holds at most one anchor (two never merge), so they are
+  // total_size minus that anchor's past size (cur_size()).
+  struct alignas(16) Node {
     int32_t anchor;      // previous-frame object held (-1: none)
-    float thr;           // max(int, int_prev) + 4k / total_size: FH's merge threshold
+    float thr;           // max(in, in_prev) + 4k / total_size: FH's merge threshold
     int32_t total_size;  // pixels of this frame plus the anchor's past size
+    uint16_t in;         // max merge weight within this frame
+    uint16_t in_prev;    // anchors: the object's internal difference last frame
   };
+  static_assert(sizeof(Node) == 16, "one Node per 16 bytes");
+  // Pixels of this frame in union-find root r.
+  int32_t cur_size(int r) const {
+    const Node& nr = node_[r];
+    return nr.total_size - (nr.anchor >= 0 ? std::max<int32_t>(1, prev_size_[nr.anchor]) : 0);
+  }
   // The same state for the region passes, per compact component.
   struct Region {
     int32_t parent, anchor, total_size, cur_size, node;  // node: union-find index, breaks size ties
@@ -106,9 +118,6 @@ class VolumeSegmenter {
   // Union-find over [0, eyes * n) pixels + [eyes * n, eyes * n + prev_count) anchors.
   std::vector<int32_t> parent_;
   std::vector<Node> node_;
-  std::vector<int32_t> cur_size_;
-  std::vector<uint16_t> int_;      // max merge weight within this frame
-  std::vector<uint16_t> int_prev_; // anchors: the object's internal difference last frame
 
   // Edge weights per kind, then the edges sorted by weight (counting sort;
   // bucket_[b] .. bucket_[b + 1] hold weight b). An edge is (a, b) packed a | b << 32.
@@ -118,9 +127,16 @@ class VolumeSegmenter {
   std::vector<uint32_t> packed_;                               // row scratch: right-eye features, one word per pixel
   std::vector<int32_t> xr0_;                                   // row scratch: x - d, rounded
   std::vector<uint64_t> sorted_;
-  std::vector<int32_t> bucket_, hist_;  // hist_: four interleaved histograms (absent edges count in bin 0)
+  std::vector<int32_t> bucket_, hist_;  // hist_: one histogram per weight array and eye (absent edges count in bin 0)
+  std::vector<int32_t> cursor_;         // per edge stream and weight: the next position in sorted_
   std::vector<uint8_t> small_;  // per node: its FH component is below min_size
+  // The edges of the small-component pass (those touching a small node),
+  // collected from the weight arrays in generation order with their weights,
+  // then sorted by weight into sorted_ (free after the FH pass).
+  std::vector<uint64_t> small_edges_;
+  std::vector<uint16_t> small_w_;
   int edges_ = 0;
+  bool edges_stereo_ = false, edges_time_ = false;  // which kinds the last build_edges made
 
   // Compact components after the FH passes (pixel order of first appearance).
   std::vector<int32_t> comp0_;        // pixel -> compact component
@@ -128,6 +144,8 @@ class VolumeSegmenter {
   std::vector<Region> reg_;
   int regions_ = 0;
   std::vector<int32_t> pairs_, scount_;  // neighbouring pixels in two regions (r, q, ...); pixels per region
+  std::vector<int32_t> run_start_;       // merge_enclosed: first pixel of each run of one region (scan order)
+  int runs_ = 0;
   int pairs_used_ = 0;
 
   std::vector<int32_t> labels_[2], prev_labels_[2];

@@ -215,6 +215,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   hist_n.assign(kColourBins, 0), hist_y.assign(kColourBins, 0), hist_u.assign(kColourBins, 0),
       hist_v.assign(kColourBins, 0);
   occupied.assign(kColourBins, 0), bin_contrast.assign(kColourBins, 0);
+  colour_bin.assign(static_cast<std::size_t>(aw) * ah, 0);
   value_hist.assign(4 * analysis::kQuantileBins, 0);
 
   analysis::SegmenterSettings ss;
@@ -288,8 +289,12 @@ void SignificanceAnalyzer::Impl::colour_cue(Eye& e) {
   const uint8_t* Y = e.fy.px.data();
   const uint8_t* U = e.fu.px.data();
   const uint8_t* V = e.fv.px.data();
+  // The bin of every pixel once (a loop that vectorises), for the
+  // histogram and again for the per-pixel contrast below.
+  uint16_t* bins = colour_bin.data();
+  for (int i = 0; i < n; ++i) bins[i] = static_cast<uint16_t>(((Y[i] >> 6) << 8) | ((U[i] >> 4) << 4) | (V[i] >> 4));
   for (int i = 0; i < n; ++i) {
-    const int b = ((Y[i] >> 6) << 8) | ((U[i] >> 4) << 4) | (V[i] >> 4);
+    const int b = bins[i];
     ++hist_n[b], hist_y[b] += Y[i], hist_u[b] += U[i], hist_v[b] += V[i];
   }
   int occ = 0;
@@ -314,10 +319,7 @@ void SignificanceAnalyzer::Impl::colour_cue(Eye& e) {
   // sits near 0 and a frame without outstanding colours stays dull: the
   // floor of 24 levels keeps small differences from being stretched to 1.
   float* out = e.colour.px.data();
-  for (int i = 0; i < n; ++i) {
-    const int b = ((Y[i] >> 6) << 8) | ((U[i] >> 4) << 4) | (V[i] >> 4);
-    out[i] = bin_contrast[b];
-  }
+  for (int i = 0; i < n; ++i) out[i] = bin_contrast[bins[i]];
   // Median through a 256-bin histogram of contrast / top.
   const float norm = std::max(top, 1.0f);
   for (int i = 0; i < n; ++i) tmpf.px[i] = out[i] / norm;
@@ -663,8 +665,15 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
 
   // Saliency as a fourth segmentation feature: object boundaries are where
   // it jumps, texture inside an object keeps it similar.
-  for (int e = 0; e < eyes; ++e)
-    for (int i = 0; i < n; ++i) eye[e].fs.px[i] = static_cast<uint8_t>(eye[e].saliency.px[i] * 255.0f + 0.5f);
+  for (int e = 0; e < eyes; ++e) {
+    // Through int (the same value: saliency * 255 + 0.5 lies in [0.5,
+    // 255.5]), which vectorises; a float to uint8 conversion does not.
+    // (Through local pointers: a byte store could alias the vectors' own
+    // pointers, which then reload every pixel and the loop stays scalar.)
+    const float* sal = eye[e].saliency.px.data();
+    uint8_t* fs = eye[e].fs.px.data();
+    for (int i = 0; i < n; ++i) fs[i] = static_cast<uint8_t>(static_cast<int>(sal[i] * 255.0f + 0.5f));
+  }
   const Plane8* fl[analysis::kFeatures] = {&eye[0].fy, &eye[0].fu, &eye[0].fv, &eye[0].fs};
   const Plane8* fr[analysis::kFeatures] = {&eye[1].fy, &eye[1].fu, &eye[1].fv, &eye[1].fs};
   segmenter.run(fl, eyes == 2 ? fr : nullptr, with_depth ? &disp_a : nullptr, 2 * gx, 2 * gy);
@@ -680,10 +689,18 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
   st.camera_dy = static_cast<float>(2 * gy * ay_to_display);
 
   // Clarification 10.
+  // v > T_s for a float v and the double T_s is v > t with t the largest
+  // float not above T_s (no float lies between them): a float comparison,
+  // which vectorises, with the same outcome for every v (NaN included).
+  float ts_f = static_cast<float>(s.significant_threshold);
+  if (static_cast<double>(ts_f) > s.significant_threshold) ts_f = std::nextafter(ts_f, -std::numeric_limits<float>::infinity());
   int64_t filled = 0;
   for (int e = 0; e < eyes; ++e) {
     significant_content(eye[e]);
-    for (int i = 0; i < n; ++i) filled += eye[e].significance.px[i] > s.significant_threshold ? 1 : 0;
+    const float* sig = eye[e].significance.px.data();
+    int32_t cnt = 0;
+    for (int i = 0; i < n; ++i) cnt += sig[i] > ts_f ? 1 : 0;
+    filled += cnt;
   }
   float spread = 0;
   for (int e = 0; e < eyes; ++e) {
