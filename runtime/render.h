@@ -56,9 +56,10 @@ void render_mesh(const Image420& source, Size source_display, const WarpMesh& me
 // The renderer of one eye as a pipeline stage: sizes checked and scratch
 // allocated once at open(), nothing allocated per frame. The prefilter needs
 // no prefiltered planes (the box weights are computed per sample from the
-// source itself); the scratch is the fast path's row stream, 4 int32 per
-// sample of one luma and one chroma row (35 KB for 1440 px), and with the
-// AVX-512 kernels 64 bytes per source row of each plane for the edge
+// source itself); the scratch is the fast path's row stream: with the
+// AVX2 kernels 4 int32 per sample of one luma and one chroma row (35 KB
+// for 1440 px); with the AVX-512 kernels a byte per sample of those rows
+// and a 2 KB table, and 64 bytes per source row of each plane for the edge
 // columns (138 KB for 1080 rows). Not thread safe per object; hold one per
 // eye.
 class Renderer {

@@ -33,6 +33,11 @@
 //   (AVX2); triangles beyond the vector limits use sample_box. The U and V
 //   planes share coordinates and weights.
 //
+// * The AVX-512 kernels' row stream is smaller (IndexStream): a byte per
+//   sample naming its triangle and a per-triangle table, from which stage
+//   B computes each lane's box edges (exactly, modulo 2^32); their span
+//   walkers are stepped 8 triangles to a register (Batcher::draw16).
+//
 // * Dispatch: AVX-512 (F, VL, BW, DQ) or AVX2 when the CPU has it
 //   (function-level target attributes, so the rest of the project keeps
 //   the baseline ISA), else the portable path (the same batches, spans
@@ -126,13 +131,16 @@ struct SpanWalker {
     }
     *lo = l;
     *hi = outside ? l - 1 : h;
-    *special = false;
-    if (special_col) {  // tested directly, as the reference does
-      const int64_t py = g->test_coordinate(k, g->luma_height);
-      bool in = true;
-      for (int j = 0; j < 3; ++j) in = in && e.row_value(*t, j, py) - e.dy[j] * special_px >= 0;
-      *special = in;
-    }
+    *special = special_col && special_at(k);
+  }
+
+  // Whether row k covers the special last column (special_col): tested
+  // directly, as the reference does.
+  bool special_at(int k) const {
+    const int64_t py = g->test_coordinate(k, g->luma_height);
+    bool in = true;
+    for (int j = 0; j < 3; ++j) in = in && e.row_value(*t, j, py) - e.dy[j] * special_px >= 0;
+    return in;
   }
 };
 
@@ -210,6 +218,42 @@ struct RowStream {
 
 inline int32_t pack16(int32_t lo, int32_t hi) { return static_cast<int32_t>(static_cast<uint32_t>(lo) | static_cast<uint32_t>(hi) << 16); }
 
+// The AVX-512 kernels' row stream, smaller and cheaper to write: per
+// sample of the row one byte, the index in the batch of the vector
+// triangle that draws it (kNoTriangle: none), and per triangle of the
+// batch one entry of a parameter table: its box edges at column 0 of the
+// row, its slopes bx, by and its packed widths and halved reciprocals (as
+// in RowStream). Stage B looks each lane's entry up (one vpermt2d per
+// table: a batch holds at most 32 triangles) and computes its edges
+// left(i, k) = left(0, k) + bx i in int32 modulo 2^32: the reference's
+// int64 value fits int32 at every sample of the triangle's box
+// (fits_int32), so the wrapped sum is that value exactly. Stage A writes
+// one byte per sample and two int32 per triangle and row, instead of 16
+// bytes per sample.
+//
+// A batch of the AVX-512 kernels spans kEvexRows mesh rows (up to
+// kEvexPart triangles of each), so that the output rows where two mesh
+// rows meet (under a warp the seam zigzags over a dozen rows) are
+// filtered once, not once per mesh row with half-empty groups. The ids
+// are labels, not the drawing order (stage A keeps that): triangle n of
+// the batch's mesh row p is id n kEvexRows + p, so the triangles a group
+// of 16 samples sees, also across a seam, have ids within 16 of each
+// other, and stage B reads their entries with one load and a vpermd per
+// table row (a gather otherwise).
+constexpr int kEvexRows = 1, kEvexPart = 64;
+constexpr int kEvexBatch = kEvexRows * kEvexPart;  // ids < kNoTriangle
+// A table row holds kEvexBatch entries and 16 of padding, so that the 16
+// entries from any triangle's on load as one vector.
+constexpr int kTabStride = kEvexBatch + 16;
+constexpr uint8_t kNoTriangle = 0xFF;
+static_assert(kEvexBatch < kNoTriangle, "ids are bytes");
+static_assert(kEvexBatch <= 64, "table_entry reads 64 entries");
+enum : int { kTabLeft = 0, kTabTop, kTabBx, kTabBy, kTabWidths, kTabRecips, kTabCount };
+struct IndexStream {
+  uint8_t* ids;    // plane width + 16 bytes, kNoTriangle between rows
+  int32_t* table;  // kTabCount rows of kTabStride entries
+};
+
 #define SR_AVX2 __attribute__((target("avx2")))
 #define SR_AVX512 __attribute__((target("avx2,avx512f,avx512vl,avx512bw,avx512dq")))
 
@@ -242,26 +286,12 @@ SR_AVX2 inline void stream_span(const RowStream& s, int lo, int n, int32_t left0
   }
 }
 
-// The same with 16-lane stores and a k-mask for the rest (vpmaskmovd stores
-// are slow on AMD; EVEX masked stores are not).
-SR_AVX512 inline void stream_span16(const RowStream& s, int lo, int n, int32_t left0, int32_t top0, int32_t bx, int32_t by,
-                             const AxisFilter& fx, const AxisFilter& fy) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  __m512i left = _mm512_add_epi32(_mm512_set1_epi32(left0), _mm512_mullo_epi32(lane, _mm512_set1_epi32(bx)));
-  __m512i top = _mm512_add_epi32(_mm512_set1_epi32(top0), _mm512_mullo_epi32(lane, _mm512_set1_epi32(by)));
-  const __m512i step_x = _mm512_set1_epi32(bx * 16), step_y = _mm512_set1_epi32(by * 16);
-  const __m512i widths = _mm512_set1_epi32(pack16(fx.width, fy.width));
-  const __m512i recips = _mm512_set1_epi32(pack16(fx.recip / 2, fy.recip / 2));
-  for (int x = 0; x < n; x += 16) {
-    const int i = lo + x;
-    const __mmask16 mask = n - x >= 16 ? __mmask16{0xFFFF} : static_cast<__mmask16>((1u << (n - x)) - 1);
-    _mm512_mask_storeu_epi32(s.left + i, mask, left);
-    _mm512_mask_storeu_epi32(s.top + i, mask, top);
-    _mm512_mask_storeu_epi32(s.widths + i, mask, widths);
-    _mm512_mask_storeu_epi32(s.recips + i, mask, recips);
-    left = _mm512_add_epi32(left, step_x);
-    top = _mm512_add_epi32(top, step_y);
-  }
+// Stage A of the AVX-512 kernels for one span: n >= 1 bytes `id` from p on
+// (EVEX byte-masked stores: vpmaskmovd stores are slow on AMD, these are not).
+SR_AVX512 inline void fill_ids(uint8_t* p, int n, uint8_t id) {
+  const __m512i v = _mm512_set1_epi8(static_cast<char>(id));
+  for (; n > 64; n -= 64, p += 64) _mm512_storeu_si512(p, v);
+  _mm512_mask_storeu_epi8(p, n == 64 ? ~uint64_t{0} : (uint64_t{1} << n) - 1, v);
 }
 
 // Horizontal taps of 8 lanes from one box row: `bytes` holds per lane the
@@ -366,6 +396,21 @@ __attribute__((noinline)) void group_scalar(const RowStream& s, int x, uint32_t 
     const AxisFilter fy = filter_of_width(static_cast<int32_t>(w >> 16), static_cast<int32_t>(2 * (r >> 16)));
     for (int p = 0; p < NP; ++p)
       dst[p][i] = sample_box(src[p].base, src[p].stride, src[p].width, src[p].height, s.left[i], s.top[i], fx, fy);
+  }
+}
+
+// The same for 16 lanes whose parameters are given per lane (AVX-512).
+template <int NP>
+__attribute__((noinline)) void group_scalar16(int x, uint32_t cov, const int32_t* left, const int32_t* top,
+                                              const int32_t* widths, const int32_t* recips, const PlaneSource* src,
+                                              uint8_t* const* dst) {
+  for (int k = 0; k < 16; ++k) {
+    if (((cov >> k) & 1) == 0) continue;
+    const uint32_t w = static_cast<uint32_t>(widths[k]), r = static_cast<uint32_t>(recips[k]);
+    const AxisFilter fx = filter_of_width(static_cast<int32_t>(w & 0xFFFF), static_cast<int32_t>(2 * (r & 0xFFFF)));
+    const AxisFilter fy = filter_of_width(static_cast<int32_t>(w >> 16), static_cast<int32_t>(2 * (r >> 16)));
+    for (int p = 0; p < NP; ++p)
+      dst[p][x + k] = sample_box(src[p].base, src[p].stride, src[p].width, src[p].height, left[k], top[k], fx, fy);
   }
 }
 
@@ -606,8 +651,23 @@ SR_AVX512 inline __m128i finish16(__m512i acc_lo, __m512i acc_hi) {
   return _mm512_cvtusepi32_epi8(v);  // saturates at 255
 }
 
+// Entry `t0 + slot` (slot 0..15) of row t of an IndexStream table, from
+// `t0` on: one load and a vpermd.
+SR_AVX512 inline __m512i near_entry(const int32_t* t0, int t, __m512i slot) {
+  return _mm512_permutexvar_epi32(slot, _mm512_loadu_si512(t0 + t * kTabStride));
+}
+
+// Entry `id` (0..63) of row t of an IndexStream table, any ids: two
+// vpermt2d of 32 entries and a blend on bit 5 (`upper`).
+SR_AVX512 inline __m512i table_entry(const int32_t* table, int t, __m512i id, __mmask16 upper) {
+  const int32_t* row = table + t * kTabStride;
+  const __m512i lo = _mm512_permutex2var_epi32(_mm512_loadu_si512(row), id, _mm512_loadu_si512(row + 16));
+  const __m512i hi = _mm512_permutex2var_epi32(_mm512_loadu_si512(row + 32), id, _mm512_loadu_si512(row + 48));
+  return _mm512_mask_blend_epi32(upper, lo, hi);
+}
+
 template <int NX, int NY, int NP>
-SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const PlaneSource* src, uint8_t* const* dst) {
+SR_AVX512 void filter_row16(const IndexStream& s, int x_begin, int x_end, const PlaneSource* src, uint8_t* const* dst) {
   const __m512i zero = _mm512_setzero_si512();
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   const __m512i byte_ramp = _mm512_set1_epi32(0x03020100), byte_splat = _mm512_set1_epi32(0x01010101);
@@ -623,10 +683,10 @@ SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const Pl
   const __m512i last_base_v = _mm512_set1_epi32(src[0].width - 16);
   const __m512i last_interior_v = _mm512_set1_epi32(last_row - NY);
   const __m512i last_i0_v = _mm512_set1_epi32(src[0].width - 4);
-  const int32_t* const s_left = s.left;
-  const int32_t* const s_top = s.top;
-  int32_t* const s_widths = s.widths;
-  const int32_t* const s_recips = s.recips;
+  uint8_t* const s_ids = s.ids;
+  const int32_t* const table = s.table;
+  const __m128i none = _mm_set1_epi8(static_cast<char>(kNoTriangle));
+  const __m512i fifteen = _mm512_set1_epi32(15);
   const uint8_t* base[NP];
   uint8_t* out[NP];
   for (int p = 0; p < NP; ++p) {
@@ -635,20 +695,40 @@ SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const Pl
   }
 
   for (int x = x_begin & ~15; x < x_end; x += 16) {
-    __m512i widths = _mm512_loadu_si512(s_widths + x);
-    const __mmask16 cov = _mm512_test_epi32_mask(widths, widths);
+    const __m128i id8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s_ids + x));
+    const __mmask16 cov = _mm_cmpneq_epi8_mask(id8, none);
     if (cov == 0) continue;
-    _mm512_storeu_si512(s_widths + x, zero);  // ready for the next row
-    __m512i left = _mm512_loadu_si512(s_left + x);
-    __m512i top = _mm512_loadu_si512(s_top + x);
-    __m512i recips = _mm512_loadu_si512(s_recips + x);
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(s_ids + x), none);  // ready for the next row
+    __m512i id = _mm512_cvtepu8_epi32(id8);
+    __m512i column = _mm512_add_epi32(_mm512_set1_epi32(x), lane);
     if (cov != 0xFFFF) {
-      // Uncovered lanes take the first covered lane's values (see filter_row).
-      const __m512i idx = _mm512_mask_blend_epi32(cov, _mm512_set1_epi32(__builtin_ctz(cov)), lane);
-      left = _mm512_permutexvar_epi32(idx, left);
-      top = _mm512_permutexvar_epi32(idx, top);
-      widths = _mm512_permutexvar_epi32(idx, widths);
-      recips = _mm512_permutexvar_epi32(idx, recips);
+      // Uncovered lanes take the first covered lane's triangle and column
+      // (hence its values), so they neither fault nor spoil the checks.
+      const int first = __builtin_ctz(cov);
+      id = _mm512_mask_blend_epi32(cov, _mm512_permutexvar_epi32(_mm512_set1_epi32(first), id), id);
+      column = _mm512_mask_blend_epi32(cov, _mm512_set1_epi32(x + first), column);
+    }
+    // Each lane's entry of the table. Usually the group's triangles are
+    // within 16 of lane 0's, from one below it (triangles are drawn left to
+    // right, a cell's upper one first, and the lower one starts to its
+    // left): one load of the 16 entries from there and a vpermd per table
+    // row.
+    __m512i left, top, widths, recips;
+    const int id0 = std::max(_mm_cvtsi128_si32(_mm512_castsi512_si128(id)) - 1, 0);
+    const __m512i slot = _mm512_sub_epi32(id, _mm512_set1_epi32(id0));
+    if (_mm512_cmpgt_epu32_mask(slot, fifteen) == 0) {
+      const int32_t* t = table + id0;
+      // Modulo 2^32, exact (see IndexStream).
+      left = _mm512_add_epi32(near_entry(t, kTabLeft, slot), _mm512_mullo_epi32(near_entry(t, kTabBx, slot), column));
+      top = _mm512_add_epi32(near_entry(t, kTabTop, slot), _mm512_mullo_epi32(near_entry(t, kTabBy, slot), column));
+      widths = near_entry(t, kTabWidths, slot);
+      recips = near_entry(t, kTabRecips, slot);
+    } else {
+      const __mmask16 upper = _mm512_test_epi32_mask(id, _mm512_set1_epi32(32));
+      left = _mm512_add_epi32(table_entry(table, kTabLeft, id, upper), _mm512_mullo_epi32(table_entry(table, kTabBx, id, upper), column));
+      top = _mm512_add_epi32(table_entry(table, kTabTop, id, upper), _mm512_mullo_epi32(table_entry(table, kTabBy, id, upper), column));
+      widths = table_entry(table, kTabWidths, id, upper);
+      recips = table_entry(table, kTabRecips, id, upper);
     }
     const __m512i wx = _mm512_and_si512(widths, _mm512_set1_epi32(0xFFFF)), wy = _mm512_srli_epi32(widths, 16);
     const __m512i rx = _mm512_shuffle_epi8(recips, _mm512_broadcast_i32x4(low_halves()));
@@ -665,9 +745,12 @@ SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const Pl
     if (!rows_ok) {
       const __mmask16 outside = _mm512_cmplt_epi32_mask(i0, zero) | _mm512_cmpgt_epi32_mask(i0, last_i0_v);
       if (outside != 0) {
-        alignas(64) int32_t w[16];
+        alignas(64) int32_t l[16], t[16], w[16], r[16];
+        _mm512_store_si512(l, left);
+        _mm512_store_si512(t, top);
         _mm512_store_si512(w, widths);
-        group_scalar<NP, 16>(s, x, cov, w, src, out);
+        _mm512_store_si512(r, recips);
+        group_scalar16<NP>(x, cov, l, t, w, r, src, out);
         continue;
       }
     }
@@ -772,18 +855,24 @@ SR_AVX512 void filter_row16(const RowStream& s, int x_begin, int x_end, const Pl
 #endif
 
 using RowFilter = void (*)(const RowStream&, int, int, const PlaneSource*, uint8_t* const*);
+using RowFilter16 = void (*)(const IndexStream&, int, int, const PlaneSource*, uint8_t* const*);
 
 template <int NP>
-RowFilter pick_row_filter(int nx, int ny, bool evex) {
-  static constexpr RowFilter table[2][3][3] = {
-      {{filter_row<2, 2, NP>, filter_row<2, 3, NP>, filter_row<2, 4, NP>},
-       {filter_row<3, 2, NP>, filter_row<3, 3, NP>, filter_row<3, 4, NP>},
-       {filter_row<4, 2, NP>, filter_row<4, 3, NP>, filter_row<4, 4, NP>}},
-      {{filter_row16<2, 2, NP>, filter_row16<2, 3, NP>, filter_row16<2, 4, NP>},
-       {filter_row16<3, 2, NP>, filter_row16<3, 3, NP>, filter_row16<3, 4, NP>},
-       {filter_row16<4, 2, NP>, filter_row16<4, 3, NP>, filter_row16<4, 4, NP>}},
-  };
-  return table[evex][nx - 2][ny - 2];
+RowFilter pick_row_filter(int nx, int ny) {
+  static constexpr RowFilter table[3][3] = {
+      {filter_row<2, 2, NP>, filter_row<2, 3, NP>, filter_row<2, 4, NP>},
+      {filter_row<3, 2, NP>, filter_row<3, 3, NP>, filter_row<3, 4, NP>},
+      {filter_row<4, 2, NP>, filter_row<4, 3, NP>, filter_row<4, 4, NP>}};
+  return table[nx - 2][ny - 2];
+}
+
+template <int NP>
+RowFilter16 pick_row_filter16(int nx, int ny) {
+  static constexpr RowFilter16 table[3][3] = {
+      {filter_row16<2, 2, NP>, filter_row16<2, 3, NP>, filter_row16<2, 4, NP>},
+      {filter_row16<3, 2, NP>, filter_row16<3, 3, NP>, filter_row16<3, 4, NP>},
+      {filter_row16<4, 2, NP>, filter_row16<4, 3, NP>, filter_row16<4, 4, NP>}};
+  return table[nx - 2][ny - 2];
 }
 
 bool cpu_has_avx2() {
@@ -826,11 +915,12 @@ struct BatchEntry {
 
 class Batcher {
  public:
-  // `streams`: the row stream for luma and chroma, or null for the
+  // `streams`: the row stream for luma and chroma (AVX2 kernels), or
+  // `ids`, the index streams (AVX-512 kernels), or neither for the
   // portable path.
   // `apron`: apron_bytes(source size) bytes for the AVX-512 kernels, or null.
-  Batcher(const Image420& source, Image420& out, const RowStream* streams, bool evex, uint8_t* apron)
-      : out_(out), streams_(streams), evex_(evex) {
+  Batcher(const Image420& source, Image420& out, const RowStream* streams, const IndexStream* ids, uint8_t* apron)
+      : out_(out), streams_(streams), ids_(ids) {
     const Size out_stored{out.width(), out.height()};
     grids_[0] = plane_grid(out_stored, 0);
     grids_[1] = plane_grid(out_stored, 1);
@@ -846,6 +936,8 @@ class Batcher {
   }
 
   void add(const Triangle& t) {
+    id_of_[count_] = static_cast<uint8_t>(in_part_ * kEvexRows + part_);
+    ++in_part_;
     BatchEntry& b = entries_[count_++];
     b.t = t;
     for (int group = 0; group < 2; ++group) {
@@ -857,15 +949,26 @@ class Batcher {
       }
       b.map[group] = make_plane_map(b.t, g, b.box[group]);
       const PlaneMap& m = b.map[group];
-      b.vector[group] = streams_ && m.fx.taps <= 4 && m.fy.taps <= 4 && planes_[group].width >= 4 &&
+      b.vector[group] = (streams_ || ids_) && m.fx.taps <= 4 && m.fy.taps <= 4 && planes_[group].width >= 4 &&
                         fits_int32(m, b.box[group]);
     }
-    if (count_ == kBatch) flush();
+    if (ids_ ? in_part_ == kEvexPart : count_ == kBatch) flush();
+  }
+
+  // The end of a mesh row: the AVX-512 kernels' batches span kEvexRows.
+  void end_mesh_row() {
+    if (!ids_ || part_ + 1 == kEvexRows) {
+      flush();
+    } else if (in_part_ > 0) {
+      ++part_;
+      in_part_ = 0;
+    }
   }
 
   void flush() {
     for (int group = 0; group < 2; ++group) draw(group);
     count_ = 0;
+    part_ = in_part_ = 0;
   }
 
   int64_t covered() const { return covered_; }
@@ -875,14 +978,236 @@ class Batcher {
                               const AxisFilter&);
 
   void draw(int group) {
-    if (!streams_) draw_rows<stream_span>(group);  // the portable path never streams
-    else if (evex_) draw16(group);
+    if (ids_) draw16(group);
+    else if (!streams_) draw_rows<stream_span>(group);  // the portable path never streams
     else draw8(group);
   }
   // The row walk compiled with each stage A writer inlined: per span the
   // call and its set-up were a large part of stage A.
-  SR_AVX512 __attribute__((noinline)) void draw16(int group) { draw_rows<stream_span16>(group); }
   SR_AVX2 __attribute__((noinline)) void draw8(int group) { draw_rows<stream_span>(group); }
+
+// (The GCC 12 header false positive of filter_row16, see there.)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+  // The row walk of the AVX-512 kernels (IndexStream), with the span
+  // walkers of the whole batch stepped together: SpanWalker's DDA (the same
+  // integers) in 8 int64 lanes, one triangle a lane, in the drawing order.
+  // A chunk of 8 lanes starts at the first row any of its triangles
+  // covers and is stepped every row after it (a triangle's rows outside
+  // its box are stepped but not used: the DDA is exact from any start
+  // row). Per span the scalar loop then only writes the triangle's id into
+  // the row's bytes; the table's box edges at column 0 are stepped by cx,
+  // cy modulo 2^32 (exact, see IndexStream).
+  SR_AVX512 __attribute__((noinline)) void draw16(int group) {
+    const PlaneGrid& g = grids_[group];
+    const IndexStream& s = ids_[group];
+    int32_t* const table = s.table;
+    const bool odd_rows = (int64_t{g.height} << g.shift) > g.luma_height;
+    int k_begin = g.height, k_end = -1;
+    for (int b = 0; b < count_; ++b) {
+      const SampleBox& box = entries_[b].box[group];
+      if (box.i0 > box.i1) continue;
+      k_begin = std::min(k_begin, box.k0);
+      k_end = std::max(k_end, box.k1);
+    }
+    if (k_begin > k_end) return;
+    const int chunks = (count_ + 7) / 8;
+    bool any_special = false;
+    for (int c = 0; c < chunks; ++c) {
+      chunk_k0_[c] = g.height;
+      chunk_k1_[c] = -1;
+    }
+    std::fill_n(step_left_, kEvexBatch, 0);
+    std::fill_n(step_top_, kEvexBatch, 0);
+    for (int b = 0; b < chunks * 8; ++b) {
+      const bool has = b < count_ && entries_[b].box[group].i0 <= entries_[b].box[group].i1;
+      const uint64_t bit = uint64_t{1} << (b & 7);
+      for (int e = 0; e < 3; ++e) {
+        lane_hi_[e][b / 8] &= static_cast<uint8_t>(~bit);
+        lane_lo_[e][b / 8] &= static_cast<uint8_t>(~bit);
+        lane_flat_[e][b / 8] &= static_cast<uint8_t>(~bit);
+      }
+      if (!has) {  // a lane that stays empty
+        row_k0_[b] = g.height;
+        row_k1_[b] = -1;
+        lane_lb_[b] = 0;
+        lane_hb_[b] = -1;
+        for (int e = 0; e < 3; ++e) {
+          wq_[e][b] = wr_[e][b] = wdq_[e][b] = wdr_[e][b] = wn_[e][b] = wdn_[e][b] = 0;
+          wd_[e][b] = 1;
+        }
+        continue;
+      }
+      const BatchEntry& en = entries_[b];
+      const SampleBox& box = en.box[group];
+      SpanWalker& w = walkers_[b];
+      w.init(en.t, g, box);
+      any_special = any_special || w.special_col;
+      row_k0_[b] = box.k0;
+      row_k1_[b] = box.k1;
+      chunk_k0_[b / 8] = std::min(chunk_k0_[b / 8], box.k0);
+      chunk_k1_[b / 8] = std::max(chunk_k1_[b / 8], box.k1);
+      lane_lb_[b] = box.i0;
+      lane_hb_[b] = w.regular_i1;
+      for (int e = 0; e < 3; ++e) {
+        wd_[e][b] = w.d[e];
+        wdq_[e][b] = w.dq[e];
+        wdr_[e][b] = w.dr[e];
+        wdn_[e][b] = w.e.dx[e] * w.pitch;
+        if (w.e.dy[e] > 0) lane_hi_[e][b / 8] |= static_cast<uint8_t>(bit);
+        if (w.e.dy[e] < 0) lane_lo_[e][b / 8] |= static_cast<uint8_t>(bit);
+        if (w.e.dy[e] == 0) lane_flat_[e][b / 8] |= static_cast<uint8_t>(bit);
+      }
+      if (en.vector[group]) {
+        const int id = id_of_[b];
+        const PlaneMap& m = en.map[group];
+        table[kTabLeft * kTabStride + id] = static_cast<int32_t>(static_cast<uint32_t>(m.left(0, k_begin)));
+        table[kTabTop * kTabStride + id] = static_cast<int32_t>(static_cast<uint32_t>(m.top(0, k_begin)));
+        step_left_[id] = static_cast<int32_t>(static_cast<uint32_t>(m.cx));
+        step_top_[id] = static_cast<int32_t>(static_cast<uint32_t>(m.cy));
+        table[kTabBx * kTabStride + id] = static_cast<int32_t>(m.bx);
+        table[kTabBy * kTabStride + id] = static_cast<int32_t>(m.by);
+        table[kTabWidths * kTabStride + id] = pack16(m.fx.width, m.fy.width);
+        table[kTabRecips * kTabStride + id] = pack16(m.fx.recip / 2, m.fy.recip / 2);
+        lane_taps_[b] = static_cast<int8_t>(m.fx.taps | m.fy.taps << 4);
+      } else {
+        lane_taps_[b] = 0;  // drawn directly
+      }
+    }
+    // Each chunk's lanes start at the chunk's first row.
+    for (int b = 0; b < count_; ++b)
+      if (row_k0_[b] <= row_k1_[b]) set_lane_row(b, chunk_k0_[b / 8]);
+    const __m512i zero = _mm512_setzero_si512(), one = _mm512_set1_epi64(1);
+    SpanJob job;
+    job.src = &planes_[group];
+    job.nplanes = group == 0 ? 1 : 2;
+    for (int k = k_begin; k <= k_end; ++k) {
+      if (k > k_begin)
+        for (int c = 0; c < kEvexBatch / 16; ++c) {
+          int32_t* l = table + kTabLeft * kTabStride + 16 * c;
+          int32_t* t = table + kTabTop * kTabStride + 16 * c;
+          _mm512_storeu_si512(l, _mm512_add_epi32(_mm512_loadu_si512(l), _mm512_load_si512(&step_left_[16 * c])));
+          _mm512_storeu_si512(t, _mm512_add_epi32(_mm512_loadu_si512(t), _mm512_load_si512(&step_top_[16 * c])));
+        }
+      const bool odd_last = odd_rows && k == g.height - 1;
+      for (int c = 0; c < chunks; ++c) {
+        if (k < chunk_k0_[c] || k > chunk_k1_[c]) continue;
+        if (k > chunk_k0_[c])
+          // One row down: SpanWalker::row's DDA step.
+          for (int e = 0; e < 3; ++e) {
+            __m512i r = _mm512_add_epi64(_mm512_load_si512(&wr_[e][8 * c]), _mm512_load_si512(&wdr_[e][8 * c]));
+            const __m512i d = _mm512_load_si512(&wd_[e][8 * c]);
+            const __mmask8 carry = _mm512_cmpge_epi64_mask(r, d);
+            __m512i q = _mm512_add_epi64(_mm512_load_si512(&wq_[e][8 * c]), _mm512_load_si512(&wdq_[e][8 * c]));
+            q = _mm512_mask_add_epi64(q, carry, q, one);
+            r = _mm512_mask_sub_epi64(r, carry, r, d);
+            _mm512_store_si512(&wq_[e][8 * c], q);
+            _mm512_store_si512(&wr_[e][8 * c], r);
+            _mm512_store_si512(&wn_[e][8 * c],
+                               _mm512_add_epi64(_mm512_load_si512(&wn_[e][8 * c]), _mm512_load_si512(&wdn_[e][8 * c])));
+          }
+        // The last row of an odd chroma plane is tested off its centre: its
+        // edge values anew, as SpanWalker does (the DDA is not used after it).
+        if (odd_last)
+          for (int b = 8 * c; b < std::min(count_, 8 * c + 8); ++b)
+            if (row_k0_[b] <= k && k <= row_k1_[b]) set_lane_row(b, k);
+        __m512i l = _mm512_load_si512(&lane_lb_[8 * c]), h = _mm512_load_si512(&lane_hb_[8 * c]);
+        const __m512i h_bound = h;
+        __mmask8 outside = 0;
+        for (int e = 0; e < 3; ++e) {
+          const __m512i q = _mm512_load_si512(&wq_[e][8 * c]);
+          h = _mm512_mask_min_epi64(h, lane_hi_[e][c], h, q);
+          l = _mm512_mask_max_epi64(l, lane_lo_[e][c], l, _mm512_sub_epi64(zero, q));
+          outside |= _mm512_mask_cmplt_epi64_mask(lane_flat_[e][c], _mm512_load_si512(&wn_[e][8 * c]), zero);
+        }
+        // In int32: lo in box.i0 .. hb + 1, hi in lo - 1 .. hb (lo > hi: empty).
+        l = _mm512_min_epi64(l, _mm512_add_epi64(h_bound, one));
+        const __m512i l1 = _mm512_sub_epi64(l, one);
+        h = _mm512_mask_mov_epi64(_mm512_max_epi64(h, l1), outside, l1);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(&span_lo_[8 * c]), _mm512_cvtepi64_epi32(l));
+        _mm256_store_si256(reinterpret_cast<__m256i*>(&span_hi_[8 * c]), _mm512_cvtepi64_epi32(h));
+      }
+      for (int p = 0; p < job.nplanes; ++p) job.dst[p] = out_.row(group + p, k);
+      int x_begin = g.width, x_end = 0, taps = 0x22;
+      for (int b = 0; b < count_; ++b) {
+        if (k < row_k0_[b] || k > row_k1_[b]) continue;
+        const int lo = span_lo_[b], hi = span_hi_[b];
+        const bool special = any_special && walkers_[b].special_col && walkers_[b].special_at(k);
+        if (lo > hi && !special) continue;
+        const int64_t hits = (lo <= hi ? hi - lo + 1 : 0) + (special ? 1 : 0);
+        const BatchEntry& e = entries_[b];
+        if (group == 0) covered_ += e.t.sign * hits;
+        if (lane_taps_[b] != 0) {
+          // (Both tap counts in one byte: 2..4 each, so max of the nibbles.)
+          const int t = lane_taps_[b];
+          const uint8_t id = id_of_[b];
+          taps = std::max(taps & 0xF, t & 0xF) | std::max(taps & 0xF0, t & 0xF0);
+          if (lo <= hi) {
+            fill_ids(s.ids + lo, hi - lo + 1, id);
+            x_begin = std::min(x_begin, lo);
+            x_end = std::max(x_end, hi + 1);
+          }
+          if (special) {
+            s.ids[g.width - 1] = id;
+            x_begin = std::min(x_begin, g.width - 1);
+            x_end = g.width;
+          }
+        } else {
+          const PlaneMap& m = e.map[group];
+          for (int part = 0; part < 2; ++part) {
+            int first, count;
+            if (part == 0) {
+              if (lo > hi) continue;
+              first = lo;
+              count = hi - lo + 1;
+            } else {
+              if (!special) continue;
+              first = g.width - 1;
+              count = 1;
+            }
+            job.count = count;
+            job.left0 = m.left(first, k);
+            job.top0 = m.top(first, k);
+            job.bx = m.bx;
+            job.by = m.by;
+            job.fx = &m.fx;
+            job.fy = &m.fy;
+            SpanJob at = job;
+            for (int p = 0; p < job.nplanes; ++p) at.dst[p] = job.dst[p] + first;
+            span_scalar(at);
+            // A later triangle drawn directly wins over earlier streamed ones.
+            fill_ids(s.ids + first, count, kNoTriangle);
+          }
+        }
+      }
+      if (x_begin < x_end) {
+        const int nx = taps & 0xF, ny = taps >> 4;
+        const RowFilter16 filter = group == 0 ? pick_row_filter16<1>(nx, ny) : pick_row_filter16<2>(nx, ny);
+        filter(s, x_begin, x_end, job.src, job.dst);
+      }
+    }
+  }
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+  // Lane b's edge values at row k, from the row's test coordinate, as
+  // SpanWalker::row computes them at a triangle's first row.
+  void set_lane_row(int b, int k) {
+    const SpanWalker& w = walkers_[b];
+    const PlaneGrid& g = *w.g;
+    const int64_t py = g.test_coordinate(k, g.luma_height);
+    for (int e = 0; e < 3; ++e) {
+      wn_[e][b] = w.e.row_value(*w.t, e, py) - w.e.dy[e] * w.offset;
+      wq_[e][b] = wr_[e][b] = 0;
+      if (w.d[e] != 0) {
+        wq_[e][b] = floor_div(wn_[e][b], w.d[e]);
+        wr_[e][b] = wn_[e][b] - wq_[e][b] * w.d[e];
+      }
+    }
+  }
 
   template <StreamSpan kStream>
   inline __attribute__((always_inline)) void draw_rows(int group) {
@@ -949,7 +1274,7 @@ class Batcher {
         if (group == 0) covered_ += e.t.sign * hits;
       }
       if (x_begin < x_end) {
-        const RowFilter filter = group == 0 ? pick_row_filter<1>(nx, ny, evex_) : pick_row_filter<2>(nx, ny, evex_);
+        const RowFilter filter = group == 0 ? pick_row_filter<1>(nx, ny) : pick_row_filter<2>(nx, ny);
         filter(streams_[group], x_begin, x_end, job.src, job.dst);
       }
     }
@@ -957,11 +1282,24 @@ class Batcher {
 
   Image420& out_;
   const RowStream* streams_;
-  bool evex_;  // the AVX-512VL build of the kernels
+  const IndexStream* ids_;
   PlaneGrid grids_[2];
   PlaneSource planes_[3];
-  BatchEntry entries_[kBatch];
-  SpanWalker walkers_[kBatch];
+  static constexpr int kMaxBatch = kEvexBatch > kBatch ? kEvexBatch : kBatch;
+  BatchEntry entries_[kMaxBatch];
+  SpanWalker walkers_[kMaxBatch];
+  uint8_t id_of_[kMaxBatch];  // draw16's id of each triangle of the batch
+  int part_ = 0, in_part_ = 0;  // the batch's mesh row, its triangles so far
+  // draw16's walker lanes (SpanWalker's state, one triangle a lane) and
+  // per-triangle row data.
+  alignas(64) int64_t wq_[3][kMaxBatch], wr_[3][kMaxBatch], wd_[3][kMaxBatch], wdq_[3][kMaxBatch], wdr_[3][kMaxBatch];
+  alignas(64) int64_t wn_[3][kMaxBatch], wdn_[3][kMaxBatch];
+  alignas(64) int64_t lane_lb_[kMaxBatch], lane_hb_[kMaxBatch];
+  alignas(64) int32_t span_lo_[kMaxBatch], span_hi_[kMaxBatch], row_k0_[kMaxBatch], row_k1_[kMaxBatch];
+  alignas(64) int32_t step_left_[kEvexBatch], step_top_[kEvexBatch];  // by id
+  int32_t chunk_k0_[kMaxBatch / 8], chunk_k1_[kMaxBatch / 8];  // rows of a chunk's lanes
+  uint8_t lane_hi_[3][kMaxBatch / 8] = {}, lane_lo_[3][kMaxBatch / 8] = {}, lane_flat_[3][kMaxBatch / 8] = {};
+  int8_t lane_taps_[kMaxBatch];  // fx.taps | fy.taps << 4 of a vector triangle, 0: drawn directly
   int count_ = 0;
   int64_t covered_ = 0;
 };
@@ -974,9 +1312,31 @@ std::size_t stream_words(int width) {
   return 4 * (luma + chroma);
 }
 
-// The row streams, then (AVX-512 kernels) the source's aprons.
+// The AVX-512 kernels' index streams: per plane group plane width + 16
+// bytes (a 16-byte group load starting at a multiple of 16 stays inside),
+// rounded up to 64 bytes, then the table.
+std::size_t id_bytes(int plane_width) { return (static_cast<std::size_t>(plane_width) + 16 + 63) / 64 * 64; }
+std::size_t index_words(int width) {
+  return (id_bytes(width) + id_bytes((width + 1) / 2)) / 4 + kTabCount * kTabStride;
+}
+
+// The AVX2 row streams, or (AVX-512 kernels) the index streams and the
+// source's aprons.
 std::size_t scratch_words(Size out, Size source, bool evex) {
-  return stream_words(out.width) + (evex ? (apron_bytes(source) + 3) / 4 : 0);
+  return evex ? index_words(out.width) + (apron_bytes(source) + 3) / 4 : stream_words(out.width);
+}
+
+void make_index_streams(int32_t* words, int width, IndexStream* streams) {
+  uint8_t* bytes = reinterpret_cast<uint8_t*>(words);
+  const std::size_t n[2] = {id_bytes(width), id_bytes((width + 1) / 2)};
+  int32_t* table = words + (n[0] + n[1]) / 4;
+  std::fill_n(table, kTabCount * kTabStride, 0);
+  for (int g = 0; g < 2; ++g) {
+    streams[g].ids = bytes;
+    streams[g].table = table;  // one batch and group is drawn at a time
+    std::fill_n(bytes, n[g], kNoTriangle);
+    bytes += n[g];
+  }
 }
 
 void make_streams(int32_t* words, int width, RowStream* streams) {
@@ -1004,11 +1364,13 @@ void render(const Image420& source, Size source_display, const WarpMesh& mesh, I
       !mesh_is_valid(mesh))
     return;  // nothing drawn
   RowStream streams[2];
-  if (scratch) make_streams(scratch, out.width(), streams);
+  IndexStream ids[2];
+  if (scratch && evex) make_index_streams(scratch, out.width(), ids);
+  else if (scratch) make_streams(scratch, out.width(), streams);
 
   const Spaces sp = make_spaces(mesh, out_stored, Size{source.width(), source.height()}, source_display);
-  uint8_t* apron = scratch && evex ? reinterpret_cast<uint8_t*>(scratch + stream_words(out.width())) : nullptr;
-  Batcher batcher(source, out, scratch ? streams : nullptr, evex, apron);
+  uint8_t* apron = scratch && evex ? reinterpret_cast<uint8_t*>(scratch + index_words(out.width())) : nullptr;
+  Batcher batcher(source, out, scratch && !evex ? streams : nullptr, scratch && evex ? ids : nullptr, apron);
   // The reference's order (for_each_triangle), a batch per mesh row.
   Triangle t;
   for (int r = 0; r < mesh.rows; ++r) {
@@ -1018,8 +1380,9 @@ void render(const Image420& source, Size source_display, const WarpMesh& mesh, I
       if (setup_triangle(mesh, sp, v00, v10, v11, &t)) batcher.add(t);
       if (setup_triangle(mesh, sp, v00, v11, v01, &t)) batcher.add(t);
     }
-    batcher.flush();
+    batcher.end_mesh_row();
   }
+  batcher.flush();  // the last batch (a no-op when empty)
   if (stats) stats->uncovered_pixels = luma_pixels - std::clamp<int64_t>(batcher.covered(), 0, luma_pixels);
 }
 

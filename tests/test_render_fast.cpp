@@ -166,6 +166,36 @@ TEST(RenderMeshFast, MatchesReferenceOnRandomMeshes) {
   }
 }
 
+// Meshes of cells 1 to 3 px wide: a group of 16 samples sees up to 32
+// triangles (the AVX-512 kernels' table lookup for ids more than 16 apart,
+// not only the one-load path of ordinary cells), and a mesh row of up to
+// 160 triangles fills several batches (flushed within the row).
+TEST(RenderMeshFast, MatchesReferenceOnDenseMeshes) {
+  std::mt19937 rng(107);
+  struct Case {
+    Size source, out;
+    int cols, rows;
+    double jitter, angle;
+  };
+  const Case cases[] = {
+      {{192, 128}, {160, 96}, 80, 6, 0.2, 0},      // 2 px cells, 160 triangles a mesh row
+      {{192, 128}, {48, 96}, 48, 12, 0.3, 0.05},   // 1 px cells, squeezed by 4 in x (scalar)
+      {{96, 64}, {80, 61}, 40, 30, 0.3, 0.2},      // 2 px cells both ways, odd chroma rows
+      {{96, 64}, {75, 49}, 25, 7, 0.25, 0},        // 3 px cells, odd sizes
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(::testing::Message() << c.source.width << "x" << c.source.height << " -> " << c.out.width << "x"
+                                      << c.out.height << " grid " << c.cols << "x" << c.rows);
+    Image420 source;
+    source.allocate(c.source.width, c.source.height);
+    for (int trial = 0; trial < 3; ++trial) {
+      fill_random(source, rng);
+      expect_matches_reference(source, c.source,
+                               random_mesh(c.source, c.out, c.cols, c.rows, c.jitter, trial == 2, c.angle, rng), c.out);
+    }
+  }
+}
+
 TEST(RenderMeshFast, MatchesReferenceWithFoldsCropsAndHalfLayouts) {
   std::mt19937 rng(102);
   Image420 source;
