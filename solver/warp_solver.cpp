@@ -39,8 +39,10 @@ constexpr double kContentTol = 0.5;
 constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
 constexpr double kFoldStiffening = 10;
-// spread_folds() may move a vertex inside the crop by this much (output px).
-constexpr double kFoldSpreadMaxPx = 0.5;
+// spread_folds() may change the map inside the crop by this much (output
+// px): within a pixel, against a fallback that changes the whole frame by
+// the difference between the warp and the linear squeeze.
+constexpr double kFoldSpreadMaxPx = 1.0;
 constexpr int kMaxRounds = 12;
 // Fixed mode: the significance centroid track is smoothed by
 // min sum (c_f - raw_f)^2 + mu sum (c_{f+1} - c_f)^2 (a tridiagonal solve).
@@ -101,8 +103,10 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
     return invalid_argument("solver: boundary_weight_scale must be in (0, 1e6]");
   s_ = s;
   // The pixel bound of the stopping rule (settings): the error left at a
-  // relative tolerance grows with the output size.
-  tol_ = s_.tolerance * std::min(1.0, kToleranceReferencePx / std::max(s.target_width, s.target_height));
+  // relative tolerance grows with the output size (q^1.5: measured 0.068 px
+  // at 1440x1080 with q alone, 0.029 px with q^1.5; docs/SOLVER.md).
+  const double tol_scale = std::min(1.0, kToleranceReferencePx / std::max(s.target_width, s.target_height));
+  tol_ = s_.tolerance * tol_scale * std::sqrt(tol_scale);
   nc_ = g.cols + 1;
   nr_ = g.rows + 1;
   nv_ = nc_ * nr_;
@@ -260,6 +264,24 @@ void WarpSolver::uniform_start(int f_begin) {
 // Builds the whole quadratic of Eq. 9 for the current window: objects and
 // their representative edges (Eq. 2), the stencil weights (Eq. 3-6), the
 // linear term, and the eliminated unknowns (clarification 2).
+// Eq. 3's E_z weight of vertex v's z-edges (Eq. 4: k_max on the lateral
+// faces of the space-time cube), for its x (y false) or its y. The coordinate
+// normal to a face (x on the left and right columns, y on the top and bottom
+// rows) has k_max. The coordinate along a face has k_max too, except in a
+// window whose fold repairs relaxed it (relax_faces_, set by find_folds()):
+// held in time by k_max, the top and bottom rows' x lag a floating boundary
+// that retracts and fold the squeezed corner quads beside it (the soak's
+// fallbacks, docs/SOLVER.md). Relaxed in every window, warm windows needed
+// 50% more iterations (31.4 against 20.9 on the bench); relaxed only at the
+// folded vertices, the folds stayed.
+double WarpSolver::z_weight(bool y, int v) const {
+  const int r = v / nc_, c = v % nc_;
+  const bool on_rows = r == 0 || r == nr_ - 1, on_cols = c == 0 || c == nc_ - 1;
+  if (y ? on_rows : on_cols) return s_.k_max;
+  if (!(y ? on_cols : on_rows)) return 1 - s_.alpha;
+  return relax_faces_ ? 1 - s_.alpha : s_.k_max;
+}
+
 void WarpSolver::assemble(const GridSignificance* const* sig) {
   const double alpha = s_.alpha, kmax = s_.k_max, beta = s_.boundary_weight_scale;
   const int dummy = static_cast<int>(objects_.size()) - 1;
@@ -510,21 +532,14 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
             rep_w[edge_obj_r_[n]] += edge_w_r_[n] * (ob.pv * ob.pv + ob.qv * ob.qv);
           }
           // Eq. 3 E_z edges, k_max on the lateral faces of the space-time cube
-          // for the coordinate normal to the face (x on the left and right
-          // faces, y on the top and bottom ones), as E_x and E_y weight the
-          // straightness of the boundary lines; frame 0 is tied to the anchor
-          // (the last emitted frame) the same way. Along a face a vertex moves
-          // as the interior does: with k_max there too, the top and bottom
-          // rows' x lagged the rows below when a floating boundary retracted
-          // (1.7 px per frame on the soak clip), and the squeezed corner quads
-          // beside it (cells under a pixel wide) folded: docs/SOLVER.md.
-          const double wz_x = c == 0 || c == nc_ - 1 ? kmax : 1 - alpha;
-          const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
+          // (z_weight()); frame 0 is tied to the anchor (the last emitted
+          // frame) the same way.
           if (f + 1 < frames_) {
-            w_t_[n] += wz_x;
-            w_t_[m] += wz_y;
+            w_t_[n] += z_weight(false, v);
+            w_t_[m] += z_weight(true, v);
           }
           if (f == 0 && has_anchor_) {
+            const double wz_x = z_weight(false, v), wz_y = z_weight(true, v);
             extra_[n] += wz_x;
             b_[n] += wz_x * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
             extra_[m] += wz_y;
@@ -594,9 +609,7 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
   if (has_anchor_)
     for (int e = 0; e < eyes_; ++e)
       for (int v = 0; v < nv_; ++v) {
-        const int c = v % nc_, r = v / nc_;
-        const double wz_x = c == 0 || c == nc_ - 1 ? kmax : 1 - alpha;
-        const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
+        const double wz_x = z_weight(false, v), wz_y = z_weight(true, v);
         c0_ += wz_x * anchor_x_[static_cast<std::size_t>(e) * nv_ + v] * anchor_x_[static_cast<std::size_t>(e) * nv_ + v];
         c0_ += wz_y * anchor_y_[v] * anchor_y_[v];
       }
@@ -938,16 +951,13 @@ void WarpSolver::build_reference(Eigen::SparseMatrix<double>* a, Eigen::VectorXd
             const float s = stiff_of(cc > 0 ? r * (nc_ - 1) + cc - 1 : -1, cc + 1 < nc_ ? r * (nc_ - 1) + cc : -1);
             term((cc == 0 || cc == nc_ - 1 ? kmax : 1 - alpha) * s, {{n + nc_, 1.0}, {n, -1.0}}, 0);
           }
-          // k_max on the coordinate normal to a lateral face (assemble()).
-          const double wz_x = cc == 0 || cc == nc_ - 1 ? kmax : 1 - alpha;
-          const double wz_y = r == 0 || r == nr_ - 1 ? kmax : 1 - alpha;
           if (f + 1 < frames_) {
-            term(wz_x, {{x_index(f + 1, e, v), 1.0}, {n, -1.0}}, 0);
-            term(wz_y, {{y_index(f + 1, v), 1.0}, {m, -1.0}}, 0);
+            term(z_weight(false, v), {{x_index(f + 1, e, v), 1.0}, {n, -1.0}}, 0);
+            term(z_weight(true, v), {{y_index(f + 1, v), 1.0}, {m, -1.0}}, 0);
           }
           if (f == 0 && has_anchor_) {
-            term(wz_x, {{n, 1.0}}, anchor_x_[static_cast<std::size_t>(e) * nv_ + v]);
-            term(wz_y, {{m, 1.0}}, anchor_y_[v]);
+            term(z_weight(false, v), {{n, 1.0}}, anchor_x_[static_cast<std::size_t>(e) * nv_ + v]);
+            term(z_weight(true, v), {{m, 1.0}}, anchor_y_[v]);
           }
           if (e == 0 && eyes_ == 2) term(1.0, {{n, 1.0}, {x_index(f, 1, v), -1.0}}, 0);
         }
@@ -1032,6 +1042,7 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   }
   std::fill(hard_.begin(), hard_.end(), uint8_t{0});
   std::fill(stiff_.begin(), stiff_.end(), 1.0f);
+  relax_faces_ = false;
   std::fill(content_boost_.begin(), content_boost_.end(), 1.0f);
   int total = 0;
   bool ok = false, nan = false;
@@ -1294,6 +1305,7 @@ int WarpSolver::find_folds() {
           if (!(t1 > min_cross) || !(t2 > min_cross)) {
             st[r * (nc_ - 1) + c] *= static_cast<float>(kFoldStiffening);
             ++folds;
+            relax_faces_ = true;  // and the faces' vertices move along them freely in time (z_weight())
           }
         }
     }

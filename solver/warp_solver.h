@@ -33,11 +33,12 @@ struct WarpSolverSettings {
   double alpha = 0.5, k_max = 100;  // Eq. 4
   // Stopping rule: the Jacobi-scaled residual ||D^-1/2 (b - A x)|| relative to
   // that of the uniform scale (the cold start), D = diag A, over the free
-  // unknowns, falls below tolerance * min(1, 640 / max(target_width,
-  // target_height)). The measure is relative, and the uniform scale's
-  // residual grows with the frame, so the error it leaves in output pixels
-  // grows with the output size: the factor keeps the pixel bound above 640 px
-  // (1920x1080 -> 1440x1080 stops at tolerance / 2.25).
+  // unknowns, falls below tolerance * q^1.5, q = min(1, 640 /
+  // max(target_width, target_height)). The measure is relative, and the
+  // uniform scale's residual grows with the frame, so the error it leaves in
+  // output pixels grows with the output size: the factor keeps the pixel
+  // bound above 640 px (1920x1080 -> 1440x1080 stops at tolerance / 3.4;
+  // with q alone, 0.068 px there after the levelled rows, docs/SOLVER.md).
   // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md).
   double tolerance = 3.5e-5;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
@@ -198,6 +199,7 @@ class WarpSolver {
   void apply_masked(const double* u, double* out) const;
   int enforce_coverage(const GridSignificance* const* sig, int* content_clamps);
   int find_folds();
+  double z_weight(bool y, int v) const;
   bool spread_folds(double* visible_px);
   void level_rows();
   void smooth_and_snap();
@@ -233,6 +235,7 @@ class WarpSolver {
   std::vector<uint8_t> hard_;     // eliminated: hard boundary, fixed pair, clamp
   std::vector<double> fixed_val_;  // value of eliminated nodes
   std::vector<float> stiff_;       // per (frame, eye, quad) fold-repair multiplier
+  bool relax_faces_ = false;        // a fold repair relaxed the z-edges along the faces (z_weight())
   std::vector<float> content_boost_;  // per (frame, low/high side): Eq. 6 multiplier while content is past the crop
 
   // Objects of the window (Eq. 2).
