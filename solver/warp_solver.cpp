@@ -40,9 +40,11 @@ constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
 constexpr double kFoldStiffening = 10;
 // spread_folds() may change the map inside the crop by this much (output
-// px): within a pixel, against a fallback that changes the whole frame by
-// the difference between the warp and the linear squeeze.
-constexpr double kFoldSpreadMaxPx = 1.0;
+// px), locally, against a fallback that changes the whole frame by the
+// difference between the warp and the linear squeeze (tens of pixels). 1 px
+// left one soak window of 2419 linear (an interior fold near the left edge,
+// spread by 1.16 px); the largest accepted on the reproducers was 0.77 px.
+constexpr double kFoldSpreadMaxPx = 2.0;
 constexpr int kMaxRounds = 12;
 // Fixed mode: the significance centroid track is smoothed by
 // min sum (c_f - raw_f)^2 + mu sum (c_{f+1} - c_f)^2 (a tridiagonal solve).

@@ -85,7 +85,8 @@ struct WindowReport {
   int fold_repairs = 0;             // rounds that stiffened folded quads
   // 1 when the folds left after the repairs were spread apart instead of
   // falling back (spread_folds()), with how far that changed the map inside
-  // the crop, in output pixels (at most 0.5, else the window falls back).
+  // the crop, in output pixels (at most kFoldSpreadMaxPx = 2, else the
+  // window falls back).
   int fold_spreads = 0;
   double fold_spread_px = 0;
   int coverage_repairs = 0;         // boundary vertices clamped to the crop edge (clarification 3)
