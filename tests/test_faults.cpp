@@ -145,11 +145,15 @@ TEST(Faults, SignalDeliveredTwiceIsStillACleanStop) {
   const std::string dir = test::scratch_dir();
   const std::string in = test::make_sample(dir, "--size 320x180 --frames 300 --fps 30 --layout sbs --audio --pan 1");
   const std::string out = dir + "/out.mkv";
-  // A 6-frame window: frames are out within a fraction of a second even on a
-  // loaded machine (with the default 30 the first needs 30 frames analysed
-  // and a solve, which took over 1.5 s under load), and 5 are still held.
+  // A 6-frame window: frames are out early (with the default 30 the first
+  // needs 30 frames analysed and a solve), and 5 are still held. The signals
+  // go when the output holds some frames (its growing file passes 20 kB),
+  // not after a fixed sleep: under load a 2 s sleep once came before the
+  // first frame.
   const auto r = run(bin("stereoretarget") + " --quiet -i " + in + " --aspect 4:3 --method floating --window 6 "
-                     "--stride 3 -o " + out + " & p=$!; sleep 2; kill -INT $p; kill -INT $p; wait $p");
+                     "--stride 3 -o " + out + " & p=$!; for i in $(seq 300); do "
+                     "s=$(cat " + out + ".partial " + out + " 2>/dev/null | wc -c); [ \"$s\" -gt 20000 ] && break; "
+                     "sleep 0.1; done; kill -INT $p; kill -INT $p; wait $p");
   EXPECT_EQ(r.exit_code, 130) << r.stderr_text;
   expect_one_error_line(r.stderr_text, "interrupted by SIGINT");
   const int64_t frames = frames_claimed(r.stderr_text);
