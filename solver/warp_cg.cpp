@@ -158,6 +158,18 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
     return 0;
   }
   if (res <= tol) return 0;
+  // The representative edges first (relax_representative_edges()): their
+  // residual is the slow part of a warm start, and the cycle does not resolve it.
+  relax_representative_edges(r);
+  apply_operator(u, q);
+  for (int i = 0; i < n; ++i) r[i] = fr[i] * (b[i] - q[i]);
+  res = std::sqrt(wnorm2(r, wd, n) / bn2);
+  *residual = res;
+  if (!std::isfinite(res)) {
+    *nan = true;
+    return 0;
+  }
+  if (res <= tol) return 0;
   double rz;
   precondition(r, z, &rz);
   for (int i = 0; i < n; ++i) p[i] = z[i];
@@ -185,6 +197,59 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
   }
   *residual = res;
   return it;
+}
+
+// One block Gauss-Seidel step on every object's representative edge C: its
+// two vertices' x (the edge's eye) and their shared y, solved against the
+// stencil part's 2x2 blocks (x and y do not couple there) with everything
+// else held, u += B^-1 r on those unknowns. Why: C carries the stiffness of
+// its whole object (w s_j^2 |C|^2 summed over the object's edges, in the
+// stencil), while the object's edges are tied to it only through Eq. 2's
+// rank-4 cross term, which the two-level cycle leaves out. A warm start's C
+// is off by what the window slide changed (the edges of the dropped frames
+// no longer pull on it; a new C, one window in four, lies in a new frame
+// copied from the last one): its residual was 1e2-1e4 times that of the
+// frames around it, and CG needed 50-90 iterations to resolve it through
+// the object, against 5-35 otherwise (docs/SOLVER.md, "Third speed
+// round"). With the others held, C's block of A is its stencil block up to
+// the cross terms of the few edges that share a vertex with C (a sum over
+// ~thousands of edges' w s^2 against a handful of w), so the step meets C's
+// own balance and CG starts from there. (Measured: the part of the step
+// along C, its two vertices moving apart, carries the whole gain; the part
+// moving them together alone gains nothing.) Objects whose C share a vertex
+// both move from the same r (a Jacobi step between them): rare, and any
+// start is a valid CG start.
+void WarpSolver::relax_representative_edges(const double* r) {
+  double* u = u_.data();
+  const double* fr = free_.data();
+  const double* d = diag_.data();
+  // One 2x2 system [d_a -w; -w d_b] (x or y of the edge's two nodes a, b),
+  // unknowns eliminated where fr is 0.
+  auto relax_pair = [&](int a, int b, double w) {
+    const double fa = fr[a], fb = fr[b];
+    if (fa != 0 && fb != 0) {
+      const double det = d[a] * d[b] - w * w;
+      if (!(det > 0)) return;
+      const double da = (d[b] * r[a] + w * r[b]) / det;
+      const double db = (w * r[a] + d[a] * r[b]) / det;
+      u[a] += da;
+      u[b] += db;
+    } else if (fa != 0) {
+      if (d[a] > 0) u[a] += r[a] / d[a];
+    } else if (fb != 0) {
+      if (d[b] > 0) u[b] += r[b] / d[b];
+    }
+  };
+  for (int o = 0; o < object_count_; ++o) {
+    const Object& ob = objects_[o];
+    if (ob.rep_x < 0) continue;  // owns no edge
+    const int step = ob.rep_dir ? nc_ : 1;
+    const int xa = ob.rep_x, xb = xa + step;
+    const int k = xa - pad_, v = k % nv_, f = k / nv_ / eyes_;
+    const int ya = y_index(f, v), yb = ya + step;
+    relax_pair(xa, xb, ob.rep_dir ? w_r_[xa] : w_c_[xa]);
+    relax_pair(ya, yb, ob.rep_dir ? w_r_[ya] : w_c_[ya]);
+  }
 }
 
 void WarpSolver::precond_setup() {

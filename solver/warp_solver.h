@@ -183,6 +183,7 @@ class WarpSolver {
   void assemble(const GridSignificance* const* sig);
   void uniform_start(int f_begin);
   int cg(double tolerance, int budget, double* residual, bool* nan);
+  void relax_representative_edges(const double* r);  // u += B^-1 r on every C's unknowns (warp_cg.cpp)
   void precond_setup();
   void precondition(const double* r, double* z, double* rz);  // z = M^-1 r; with rz also r'z
   void restrict_block(double* cv, const double* t) const;

@@ -762,6 +762,39 @@ TEST(Solver, CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance) {
   }
 }
 
+// Issue 4's iteration target on the bench's fixture (tests/bench/
+// bench_solver.cpp: random scene seed 7, 5 objects, windows of 30 frames at
+// stride 8 from the scene start, the first, cold, window not counted): the
+// warm start needs at most a quarter of the cold-start iterations, at 640x360
+// and at 1920x1080 per eye (where the tolerance is tighter by q^1.5). Before
+// the representative edges were relaxed at the start of CG
+// (relax_representative_edges(), docs/SOLVER.md "Third speed round") the
+// ratios were 0.246 and 0.36: every fourth window, where the objects take a
+// new representative edge, cost about as much as a cold start.
+TEST(Solver, WarmStartNeedsAQuarterOfTheColdIterations) {
+  for (int h : {360, 1080}) {
+    const int w = h * 16 / 9, frames = 30 + 8 * 12;
+    WarpSolverSettings s = default_settings(w, h, h * 4 / 3, h);
+    const Clip clip = make_clip(random_synthetic_scene(s.grid, 7, 5), frames);
+    long total[2] = {0, 0};
+    for (int cold = 0; cold < 2; ++cold) {
+      s.cold_start = cold != 0;
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      solver.begin_scene();
+      for (int start = 0; start + 30 <= frames; start += 8) {
+        WindowReport rep;
+        ASSERT_TRUE(solver.solve(clip.at(start), 30, &rep).is_ok());
+        solver.advance(8);
+        EXPECT_FALSE(rep.fallback) << h << " " << start;
+        if (start > 0) total[cold] += rep.iterations;
+      }
+    }
+    EXPECT_GT(total[1], 0);
+    EXPECT_LE(4 * total[0], total[1]) << h << "p: warm " << total[0] << ", cold " << total[1];
+  }
+}
+
 TEST(Solver, ExtremeScalesStillConverge) {
   struct Case {
     int w, h, tw, th;
