@@ -38,6 +38,14 @@
 //   B computes each lane's box edges (exactly, modulo 2^32); their span
 //   walkers are stepped 8 triangles to a register (Batcher::draw16).
 //
+// * Separable runs (AVX-512 kernels, axis-aligned batches): where a span's
+//   box top edge is the same to 1/256 sample at both ends (by == 0: every
+//   baseline method), all its samples share their box rows and y weights,
+//   so stage A draws it directly, the vertical sums first on contiguous
+//   bytes and the x taps from them by vpermw (draw_separable16), the two
+//   triangles of a cell as one run: the same integers summed in another
+//   order, so the same bits.
+//
 // * Dispatch: AVX-512 (F, VL, BW, DQ) or AVX2 when the CPU has it
 //   (function-level target attributes, so the rest of the project keeps
 //   the baseline ISA), else the portable path (the same batches, spans
@@ -641,6 +649,18 @@ SR_AVX512 inline void accumulate16(__m512i bytes, __m512i wlo, __m512i whi, __m5
   *acc_hi = _mm512_add_epi32(*acc_hi, _mm512_mullo_epi32(hi, _mm512_unpackhi_epi32(wy, wy)));
 }
 
+// 16 int32 lanes >= 0 to bytes, saturating at 255, in a register. The
+// empty asm keeps the compiler from fusing the narrowing into the
+// following store: in draw_separable16 the fused vpmovusdb-to-memory was
+// the hottest instruction of the profile (perf, cpu-clock), the register
+// form and a separate store are not. (filter_row16 keeps finish16's plain
+// form: there the barrier measured no better.)
+SR_AVX512 inline __m128i narrow16(__m512i v) {
+  __m128i b = _mm512_cvtusepi32_epi8(v);
+  __asm__("" : "+v"(b));
+  return b;
+}
+
 // The deferred pair sums, rounded and clamped to 16 bytes in lane order.
 SR_AVX512 inline __m128i finish16(__m512i acc_lo, __m512i acc_hi) {
   const __m512 a = _mm512_castsi512_ps(acc_lo), b = _mm512_castsi512_ps(acc_hi);
@@ -649,6 +669,170 @@ SR_AVX512 inline __m128i finish16(__m512i acc_lo, __m512i acc_hi) {
   __m512i v = _mm512_add_epi32(_mm512_add_epi32(even, odd), _mm512_set1_epi32(1 << 15));
   v = _mm512_max_epi32(_mm512_srai_epi32(v, 16), _mm512_setzero_si512());
   return _mm512_cvtusepi32_epi8(v);  // saturates at 255
+}
+
+// ---- Separable spans (AVX-512): a row's box rows shared by a whole span. ----
+//
+// The y taps of a sample depend only on its box's top edge to 1/256
+// sample (top >> 8: the first row and the 8 fraction bits axis_taps
+// uses). Along a span top = top(lo) + by (i - lo) is monotone, so when
+// top >> 8 is the same at both ends of the span (by == 0: every
+// axis-aligned map, the baseline methods), every sample of the span has
+// the same y taps and weights, and the box sum factors:
+//   sum_l wy_l sum_k wx_k s[l][c_i + k] = sum_k wx_k v[c_i + k],
+//   v[c] = sum_l wy_l s[l][c],
+// the same integers in another order, so the same bits. v is computed
+// once per source column (contiguous bytes, 32 columns a vector), then
+// each lane takes its NX taps of v by vpermw. With every y weight >= 0
+// (checked; axis_taps' weight 0 can be -1 or -2) and summing to 256,
+// 0 <= v <= 255 * 256 < 2^16: exact in 16-bit lanes. vpmaddwd is signed,
+// so the horizontal step uses v - 2^15 (in -2^15 .. 2^15 - 256) and adds
+// 2^15 * 256 back: the x weights sum to exactly 256.
+
+// The x weights of 16 lanes as pairs (w0 | w1 << 16, w2 | w3 << 16), as
+// x_weights16 computes them (taps beyond the filter's get 0).
+SR_AVX512 inline void x_pairs16(__m512i left, __m512i width, __m512i recip_half, __m512i* w01, __m512i* w23) {
+  const __m512i zero = _mm512_setzero_si512();
+  const __m512i t = _mm512_and_si512(_mm512_srli_epi32(left, kCoordBits - kWeightBits), _mm512_set1_epi32(kWeightOne - 1));
+  const __m512i end = _mm512_add_epi32(t, width);  // <= 1023
+  __m512i p12 = _mm512_or_si512(end, _mm512_slli_epi32(end, 16));
+  p12 = _mm512_sub_epi16(p12, _mm512_set1_epi32(kWeightOne | (2 * kWeightOne) << 16));
+  p12 = _mm512_min_epi16(_mm512_max_epi16(p12, zero), _mm512_set1_epi16(kWeightOne));
+  p12 = _mm512_mulhrs_epi16(p12, recip_half);
+  __m512i o3 = _mm512_sub_epi32(end, _mm512_set1_epi32(3 * kWeightOne));
+  o3 = _mm512_min_epi32(_mm512_max_epi32(o3, zero), _mm512_set1_epi32(kWeightOne));
+  o3 = _mm512_mulhrs_epi16(o3, recip_half);  // the high half is 0
+  const __m512i sum = _mm512_add_epi32(_mm512_madd_epi16(p12, _mm512_set1_epi16(1)), o3);  // w1 + w2 + w3
+  const __m512i w0 = _mm512_sub_epi32(_mm512_set1_epi32(kWeightOne), sum);
+  *w01 = _mm512_mask_blend_epi16(0xAAAAAAAAu, w0, _mm512_slli_epi32(p12, 16));
+  *w23 = _mm512_or_si512(_mm512_srli_epi32(p12, 16), _mm512_slli_epi32(o3, 16));
+}
+
+// Whether a vector triangle's spans may be separable at all (the exact
+// test is per span, separable_ok): columns advance by at most 1.8
+// per sample (16 lanes' taps within a 32-column window), left to right,
+// and top >> 8 can stay constant over the triangle's width.
+inline bool separable_candidate(const PlaneMap& m, const SampleBox& box, int plane_width) {
+  return plane_width >= 32 && m.bx >= 0 && 15 * m.bx < (int64_t{27} << kCoordBits) &&
+         std::abs(m.by) * (int64_t{box.i1} - box.i0) < (int64_t{1} << (kCoordBits - kWeightBits));
+}
+
+// A run of samples lo..lo+n-1 (n >= 1) of one output row with box edges
+// left0 + bx s and top0 + by s (s = 0..n-1) and filters fx, fy: one
+// triangle's span, or the spans of consecutive triangles that continue
+// one another exactly (the two triangles of an axis-aligned cell share
+// their map: same box, same anchor).
+struct SepSpan {
+  int lo, n;
+  int64_t left0, bx, top0, by;
+  const AxisFilter* fx;
+  const AxisFilter* fy;
+};
+
+inline bool same_filter(const AxisFilter& a, const AxisFilter& b) { return a.width == b.width && a.recip == b.recip; }
+
+// Whether `b` continues `a` (it starts where `a` ends, on the same affine
+// edges and filters), so that the two are one SepSpan.
+inline bool continues(const SepSpan& a, const SepSpan& b) {
+  return b.lo == a.lo + a.n && b.bx == a.bx && b.by == a.by && same_filter(*b.fx, *a.fx) &&
+         same_filter(*b.fy, *a.fy) && b.left0 == a.left0 + a.bx * a.n && b.top0 == a.top0 + a.by * a.n;
+}
+
+// `run` extended by the span `next` drawn after it, when one continues the
+// other (either side: a row meets a cell's upper-right triangle, drawn
+// first, right of its lower-left one; the two are disjoint, so their order
+// does not matter).
+inline bool join(const SepSpan& run, const SepSpan& next, SepSpan* out) {
+  if (continues(run, next)) {
+    *out = run;
+  } else if (continues(next, run)) {
+    *out = next;
+  } else {
+    return false;
+  }
+  out->n = run.n + next.n;
+  return true;
+}
+
+// Whether the run is separable (top >> 8 the same at both ends, so at
+// every sample), its y weights are all >= 0, and all its x taps lie inside
+// the plane (no clamping in x; rows clamp as in sample_box). `src`: the
+// plane (of width >= 32, separable_candidate).
+inline bool separable_ok(const SepSpan& r, const PlaneSource& src) {
+  const int64_t top1 = r.top0 + r.by * (r.n - 1);
+  if ((r.top0 >> (kCoordBits - kWeightBits)) != (top1 >> (kCoordBits - kWeightBits))) return false;
+  const int64_t left1 = r.left0 + r.bx * (r.n - 1);
+  if ((r.left0 >> kCoordBits) < 0 || (left1 >> kCoordBits) + r.fx->taps - 1 > src.width - 1) return false;
+  AxisTaps ty;
+  axis_taps(r.top0, *r.fy, &ty);
+  for (int l = 0; l < r.fy->taps; ++l)
+    if (ty.weight[l] < 0) return false;
+  return true;
+}
+
+// Draws a run that separable_ok accepted into the output row(s) dst of NP
+// planes sharing the map.
+template <int NP>
+SR_AVX512 inline __attribute__((always_inline)) void draw_separable16(const PlaneSource* src, uint8_t* const* dst, const SepSpan& run) {
+  const int lo = run.lo, n = run.n;
+  const int64_t left0 = run.left0, bx = run.bx;
+  const AxisFilter& fx = *run.fx;
+  const int w = src[0].width;
+  AxisTaps ty;
+  axis_taps(run.top0, *run.fy, &ty);
+  const int last_row = src[0].height - 1;
+  const std::ptrdiff_t stride = src[0].stride;
+  // The box rows (clamped, as sample_box does) with a nonzero weight.
+  std::ptrdiff_t row_off[kMaxTaps];
+  __m512i wy[kMaxTaps];
+  int rows = 0;
+  for (int l = 0; l < run.fy->taps; ++l) {
+    if (ty.weight[l] == 0) continue;
+    row_off[rows] = static_cast<std::ptrdiff_t>(std::clamp<int64_t>(ty.first + l, 0, last_row)) * stride;
+    wy[rows] = _mm512_set1_epi16(static_cast<int16_t>(ty.weight[l]));
+    ++rows;
+  }
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  const __m512i width_v = _mm512_set1_epi32(fx.width);
+  const __m512i recip_v = _mm512_set1_epi16(static_cast<int16_t>(fx.recip / 2));
+  const __m512i bias = _mm512_set1_epi32((1 << 23) + (1 << 15));  // 2^15 * 256 back, and the rounding
+  const __m512i flip = _mm512_set1_epi16(static_cast<int16_t>(0x8000));
+  // In int32 modulo 2^32: the values fit int32 (fits_int32), so this is exact.
+  const __m512i left_lane = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int32_t>(left0)),
+                                             _mm512_mullo_epi32(lane, _mm512_set1_epi32(static_cast<int32_t>(bx))));
+  const uint32_t bx32 = static_cast<uint32_t>(bx);
+  for (int s = 0; s < n; s += 16) {
+    // A run of 16 or more ends with a group of 16 overlapping the one
+    // before (the same values written twice), so only runs shorter than 16
+    // need a masked store.
+    if (s + 16 > n && n >= 16) s = n - 16;
+    const int32_t step = static_cast<int32_t>(bx32 * static_cast<uint32_t>(s));  // mod 2^32, exact as above
+    const __m512i left = _mm512_add_epi32(left_lane, _mm512_set1_epi32(step));
+    const __m512i first = _mm512_srai_epi32(left, kCoordBits);
+    // The window of 32 columns from `ws`: lane 0's first tap, or the last
+    // 32 columns of the plane (every lane's taps are inside the plane).
+    const int ws = std::min(_mm_cvtsi128_si32(_mm512_castsi512_si128(first)), w - 32);
+    const __m512i rel = _mm512_sub_epi32(first, _mm512_set1_epi32(ws));
+    // Word 2j of lane j: rel, word 2j + 1: rel + 1 (taps 0, 1); then + 2.
+    const __m512i idx01 = _mm512_add_epi32(_mm512_mullo_epi32(rel, _mm512_set1_epi32(0x10001)), _mm512_set1_epi32(0x10000));
+    const __m512i idx23 = _mm512_add_epi32(idx01, _mm512_set1_epi32(0x20002));
+    __m512i w01, w23;
+    x_pairs16(left, width_v, recip_v, &w01, &w23);
+    for (int p = 0; p < NP; ++p) {
+      const uint8_t* b = src[p].base + ws;
+      __m512i v = _mm512_setzero_si512();
+      for (int r = 0; r < rows; ++r) {
+        const __m512i bytes = _mm512_cvtepu8_epi16(_mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + row_off[r])));
+        v = _mm512_add_epi16(v, _mm512_mullo_epi16(bytes, wy[r]));
+      }
+      v = _mm512_xor_si512(v, flip);  // v - 2^15 as int16
+      __m512i acc = _mm512_add_epi32(_mm512_madd_epi16(_mm512_permutexvar_epi16(idx01, v), w01), bias);
+      acc = _mm512_add_epi32(acc, _mm512_madd_epi16(_mm512_permutexvar_epi16(idx23, v), w23));
+      const __m512i value = _mm512_max_epi32(_mm512_srai_epi32(acc, 16), _mm512_setzero_si512());
+      if (n >= 16) _mm_storeu_si128(reinterpret_cast<__m128i*>(dst[p] + lo + s), narrow16(value));
+      else _mm_mask_storeu_epi8(dst[p] + lo, static_cast<__mmask16>((1u << n) - 1), narrow16(value));
+    }
+  }
 }
 
 // Entry `t0 + slot` (slot 0..15) of row t of an IndexStream table, from
@@ -911,6 +1095,7 @@ struct BatchEntry {
   SampleBox box[2];  // per plane group (luma, chroma); empty: i0 > i1
   PlaneMap map[2];
   bool vector[2];    // drawn through the row stream
+  bool separable[2];  // AVX-512: a vector triangle whose spans may be separable (separable_candidate)
 };
 
 class Batcher {
@@ -942,7 +1127,7 @@ class Batcher {
     b.t = t;
     for (int group = 0; group < 2; ++group) {
       const PlaneGrid& g = grids_[group];
-      b.vector[group] = false;
+      b.vector[group] = b.separable[group] = false;
       if (!triangle_box(b.t, g, &b.box[group])) {
         b.box[group] = SampleBox{0, -1, 0, -1};
         continue;
@@ -951,6 +1136,7 @@ class Batcher {
       const PlaneMap& m = b.map[group];
       b.vector[group] = (streams_ || ids_) && m.fx.taps <= 4 && m.fy.taps <= 4 && planes_[group].width >= 4 &&
                         fits_int32(m, b.box[group]);
+      b.separable[group] = ids_ && b.vector[group] && separable_candidate(m, b.box[group], planes_[group].width);
     }
     if (ids_ ? in_part_ == kEvexPart : count_ == kBatch) flush();
   }
@@ -978,7 +1164,23 @@ class Batcher {
                               const AxisFilter&);
 
   void draw(int group) {
-    if (ids_) draw16(group);
+    if (ids_) {
+      // Separable runs only in batches whose vector triangles all may be
+      // drawn so (the axis-aligned meshes): where only some are (the top
+      // and bottom mesh rows of a warp, whose boundary edge makes by = 0),
+      // stage B filters as many groups of 16 as without them, so drawing
+      // those spans separably only adds work (measured: about 5% of the
+      // warp case's time).
+      bool separable = false, all = true;
+      for (int b = 0; b < count_; ++b) {
+        const BatchEntry& e = entries_[b];
+        if (!e.vector[group] || e.box[group].i0 > e.box[group].i1) continue;
+        separable = separable || e.separable[group];
+        all = all && e.separable[group];
+      }
+      if (separable && all) draw16<true>(group);
+      else draw16<false>(group);
+    }
     else if (!streams_) draw_rows<stream_span>(group);  // the portable path never streams
     else draw8(group);
   }
@@ -1000,6 +1202,7 @@ class Batcher {
   // row). Per span the scalar loop then only writes the triangle's id into
   // the row's bytes; the table's box edges at column 0 are stepped by cx,
   // cy modulo 2^32 (exact, see IndexStream).
+  template <bool kSeparable>
   SR_AVX512 __attribute__((noinline)) void draw16(int group) {
     const PlaneGrid& g = grids_[group];
     const IndexStream& s = ids_[group];
@@ -1131,6 +1334,11 @@ class Batcher {
       }
       for (int p = 0; p < job.nplanes; ++p) job.dst[p] = out_.row(group + p, k);
       int x_begin = g.width, x_end = 0, taps = 0x22;
+      // The separable run drawn last, not yet written (SepSpan): drawn
+      // before any other span of the row is handled, so the drawing order
+      // (the last writer of a folded sample) is kept.
+      SepSpan run{};
+      bool pending = false;
       for (int b = 0; b < count_; ++b) {
         if (k < row_k0_[b] || k > row_k1_[b]) continue;
         const int lo = span_lo_[b], hi = span_hi_[b];
@@ -1145,16 +1353,40 @@ class Batcher {
           const uint8_t id = id_of_[b];
           taps = std::max(taps & 0xF, t & 0xF) | std::max(taps & 0xF0, t & 0xF0);
           if (lo <= hi) {
-            fill_ids(s.ids + lo, hi - lo + 1, id);
-            x_begin = std::min(x_begin, lo);
-            x_end = std::max(x_end, hi + 1);
+            const PlaneMap& m = e.map[group];
+            bool direct = false;
+            if (kSeparable && e.separable[group]) {
+              const SepSpan span{lo, hi - lo + 1, m.left(lo, k), m.bx, m.top(lo, k), m.by, &m.fx, &m.fy};
+              SepSpan longer;
+              if (pending && join(run, span, &longer)) {
+                if (separable_ok(longer, job.src[0])) {
+                  run = longer;
+                  direct = true;
+                }
+              }
+              if (!direct) {
+                if (kSeparable) flush_separable(group, job, s, run, pending);
+                if (separable_ok(span, job.src[0])) {
+                  run = span;
+                  pending = direct = true;
+                }
+              }
+            }
+            if (!direct) {
+              if (kSeparable) flush_separable(group, job, s, run, pending);
+              fill_ids(s.ids + lo, hi - lo + 1, id);
+              x_begin = std::min(x_begin, lo);
+              x_end = std::max(x_end, hi + 1);
+            }
           }
           if (special) {
+            if (kSeparable) flush_separable(group, job, s, run, pending);
             s.ids[g.width - 1] = id;
             x_begin = std::min(x_begin, g.width - 1);
             x_end = g.width;
           }
         } else {
+          if (kSeparable) flush_separable(group, job, s, run, pending);
           const PlaneMap& m = e.map[group];
           for (int part = 0; part < 2; ++part) {
             int first, count;
@@ -1182,6 +1414,7 @@ class Batcher {
           }
         }
       }
+      if (kSeparable) flush_separable(group, job, s, run, pending);
       if (x_begin < x_end) {
         const int nx = taps & 0xF, ny = taps >> 4;
         const RowFilter16 filter = group == 0 ? pick_row_filter16<1>(nx, ny) : pick_row_filter16<2>(nx, ny);
@@ -1192,6 +1425,18 @@ class Batcher {
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+
+  // Draws the pending separable run (draw16), if any.
+  SR_AVX512 inline __attribute__((always_inline)) void flush_separable(int group, const SpanJob& job,
+                                                                       const IndexStream& s, const SepSpan& run,
+                                                                       bool& pending) {
+    if (!pending) return;
+    if (group == 0) draw_separable16<1>(job.src, job.dst, run);
+    else draw_separable16<2>(job.src, job.dst, run);
+    // Drawn directly: an earlier streamed triangle's samples there lose.
+    fill_ids(s.ids + run.lo, run.n, kNoTriangle);
+    pending = false;
+  }
 
   // Lane b's edge values at row k, from the row's test coordinate, as
   // SpanWalker::row computes them at a triangle's first row.

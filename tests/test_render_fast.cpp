@@ -246,6 +246,46 @@ TEST(RenderMeshFast, MatchesReferenceWithBoxesPastTheEdges) {
   }
 }
 
+// The baseline methods' meshes are axis-aligned (by == cx == 0), so the
+// AVX-512 kernels draw their spans separably (vertical sums first, the two
+// triangles of a cell as one run); meshes whose rows are sheared by less
+// than 1/256 sample over a cell (top >> 8 constant along a span, or not,
+// depending on the span) mix that path with the general one, and a fold
+// mixes it with later triangles drawn over it. All must give the
+// reference's bits.
+TEST(RenderMeshFast, MatchesReferenceOnAxisAlignedAndNearlyAlignedMeshes) {
+  std::mt19937 rng(113);
+  const Size sizes[][2] = {{{1920, 1080}, {1440, 1080}}, {{640, 360}, {480, 360}}, {{640, 360}, {360, 360}},
+                           {{320, 180}, {480, 270}}, {{97, 61}, {75, 49}}};
+  for (const auto& size : sizes) {
+    const Size source_size = size[0], out = size[1];
+    Image420 source;
+    source.allocate(source_size.width, source_size.height);
+    fill_random(source, rng);
+    for (Method method : {Method::kLinear, Method::kCrop, Method::kLetterbox, Method::kNonlinear, Method::kWidezoom}) {
+      SCOPED_TRACE(::testing::Message() << source_size.width << "x" << source_size.height << " -> " << out.width << "x"
+                                        << out.height << " method " << static_cast<int>(method));
+      int cols, rows;
+      default_grid(source_size, &cols, &rows);
+      WarpMesh mesh;
+      mesh.allocate(cols, rows);
+      make_baseline_mesh(method, source_size, out, &mesh);
+      expect_matches_reference(source, source_size, mesh, out);
+      // Rows sheared by up to 1e-5 .. 1e-3 px per px, and a fold.
+      for (double shear : {1e-5, 1e-4, 1e-3}) {
+        WarpMesh sheared = mesh;
+        std::uniform_real_distribution<double> u(-shear, shear);
+        for (Vec2f& v : sheared.output) v.y += static_cast<float>(u(rng) * out.width);
+        expect_matches_reference(source, source_size, sheared, out);
+      }
+      WarpMesh folded = mesh;
+      const int v = folded.vertex_index(cols / 2, rows / 2);
+      folded.output[v].x += static_cast<float>(1.7 * out.width / cols);
+      expect_matches_reference(source, source_size, folded, out);
+    }
+  }
+}
+
 TEST(RenderMeshFast, IdentityCopiesBitExactly) {
   std::mt19937 rng(103);
   for (Size size : {Size{640, 360}, Size{97, 61}, Size{33, 35}, Size{1920, 1080}}) {
