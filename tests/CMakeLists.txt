@@ -6,10 +6,22 @@ include(GoogleTest)
 # the programs and find fixtures.
 file(GLOB SR_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 list(FILTER SR_TEST_SOURCES EXCLUDE REGEX ".*/test_support\\.cpp$")
+# The display tests (RUN_SERIAL: timing, screenshots) and the V4L2 program
+# (it runs inside the VM) run in the plain build only (tools/test-sanitize.sh
+# says why): the sanitizer build does not compile them.
+if(SR_SANITIZE)
+  list(FILTER SR_TEST_SOURCES EXCLUDE REGEX ".*/test_(display|display_aspect|v4l2)\\.cpp$")
+endif()
+# The helpers every test program shares, compiled once (not once per program:
+# that was about 25 compiles of the same file in each of CI's three builds).
+add_library(sr_test_support STATIC test_support.cpp)
+target_link_libraries(sr_test_support PUBLIC sr_runtime sr_sample GTest::gtest)
+target_include_directories(sr_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(sr_test_support PRIVATE SR_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 foreach(source ${SR_TEST_SOURCES})
   get_filename_component(name ${source} NAME_WE)
-  add_executable(${name} ${source} test_support.cpp)
-  target_link_libraries(${name} PRIVATE sr_runtime sr_sample GTest::gtest GTest::gtest_main)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE sr_test_support sr_runtime sr_sample GTest::gtest GTest::gtest_main)
   # The allocation counter replaces operator new: only in the programs that
   # count (others may replace it themselves).
   if(name MATCHES "^test_alloc")
@@ -44,10 +56,12 @@ endif()
 # image under the build dir when its inputs changed, boots it, runs the
 # program there and returns its status. Without qemu, the headers or the
 # network to Debian's archive it fails; it never skips.
-target_link_libraries(test_v4l2 PRIVATE sr_alloc_hooks)
-add_test(NAME v4l2_loopback_vm
-  COMMAND ${PROJECT_SOURCE_DIR}/tools/v4l2-vm/run-test.sh ${CMAKE_BINARY_DIR})
-set_tests_properties(v4l2_loopback_vm PROPERTIES TIMEOUT 400 RUN_SERIAL TRUE)
+if(TARGET test_v4l2)
+  target_link_libraries(test_v4l2 PRIVATE sr_alloc_hooks)
+  add_test(NAME v4l2_loopback_vm
+    COMMAND ${PROJECT_SOURCE_DIR}/tools/v4l2-vm/run-test.sh ${CMAKE_BINARY_DIR})
+  set_tests_properties(v4l2_loopback_vm PROPERTIES TIMEOUT 400 RUN_SERIAL TRUE)
+endif()
 # --- end v4l2
 
 # --- display (issue 7)

@@ -19,7 +19,8 @@ ninja -C build-sanitize
 # run here).
 # The display tests (display_xvfb.*, Methods/display_aspect.*) also run in
 # tools/test.sh only: they are RUN_SERIAL (timing, screenshots), so here they
-# would hold one core idle for about 50 s of the 30 minutes. So do the
+# would hold one core idle for about 50 s of the 30 minutes; this build does
+# not even compile them, nor the VM's test_v4l2 (tests/CMakeLists.txt). So do the
 # allocation-counting tests (the sanitizer owns malloc here, so they count
 # less) and the solver's accuracy check (numerics, 41 s under ASan): about
 # 60 s more.
