@@ -5,9 +5,21 @@ target_include_directories(sr_runtime_core PUBLIC ${PROJECT_SOURCE_DIR})
 # sr_runtime: methods, renderer and the pipeline.
 file(GLOB SR_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/image.cpp ${CMAKE_CURRENT_SOURCE_DIR}/mesh.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/c_api.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/c_api.cpp ${CMAKE_CURRENT_SOURCE_DIR}/file_pipeline.cpp)
 add_library(sr_runtime STATIC ${SR_RUNTIME_SOURCES})
 target_link_libraries(sr_runtime PUBLIC sr_runtime_core sr_analysis sr_io sr_solver sr_platform nlohmann_json::nlohmann_json Threads::Threads)
+
+# sr_capi: the C interface of stereoretarget.h, linked statically (the
+# command-line program retargets through it, as a player does).
+add_library(sr_capi STATIC c_api.cpp)
+target_link_libraries(sr_capi PUBLIC sr_runtime)
+target_compile_definitions(sr_capi PRIVATE SR_VERSION_STRING="${PROJECT_VERSION}")
+
+# sr_cli: the command-line program's run (decode, retarget through sr_capi,
+# output). It uses the C interface for retargeting and nothing private of the
+# Retargeter (file_pipeline.cpp includes stereoretarget.h, not retargeter.h).
+add_library(sr_cli STATIC file_pipeline.cpp)
+target_link_libraries(sr_cli PUBLIC sr_capi sr_runtime)
 
 
 add_subdirectory(analysis)

@@ -40,6 +40,16 @@ bool copy_picture(const sr_picture& in, sr::Image420& out) {
   return true;
 }
 
+void to_picture(sr::Image420& image, int64_t pts, sr_picture* out) {
+  for (int p = 0; p < sr::Image420::kPlanes; ++p) {
+    out->data[p] = image.data(p);
+    out->stride[p] = image.stride(p);
+  }
+  out->width = image.width();
+  out->height = image.height();
+  out->pts = pts;
+}
+
 // No exception may cross the C interface (a C caller cannot catch it, and
 // unwinding through C frames is undefined): every entry point runs its body
 // here. Out of memory becomes SR_ENOMEM, anything else SR_EINTERNAL, with
@@ -124,6 +134,35 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
   }
   rs.out_layout = *layout;
   rs.same_layout = sr::StereoLayout::kSbs;
+  if (settings->same_layout) {
+    const auto same = sr::parse_stereo_layout(settings->same_layout);
+    if (!same) {
+      g_open_error = std::string("unknown same_layout '") + settings->same_layout +
+                     "' (sbs, sbs-half, tab, tab-half, mono)";
+      return SR_EINVAL;
+    }
+    rs.same_layout = *same;
+  }
+  if (settings->frame_rate < 0 || settings->grid_cols < 0 || settings->grid_rows < 0 || settings->window < 0 ||
+      settings->stride < 0 || settings->debug_every < 0 || settings->protect_count < 0 || settings->threads < 0 ||
+      settings->threads > 2 || (settings->protect_count > 0 && !settings->protect)) {
+    g_open_error = "a negative setting, threads over 2, or protect_count without protect";
+    return SR_EINVAL;
+  }
+  if (settings->frame_rate > 0) rs.frame_rate = settings->frame_rate;
+  rs.grid_cols = settings->grid_cols;
+  rs.grid_rows = settings->grid_rows;
+  if (settings->window > 0) rs.window = settings->window;
+  if (settings->stride > 0) rs.stride = settings->stride;
+  rs.solver_cold = settings->solver_cold != 0;
+  rs.solver_check = settings->solver_check != 0;
+  for (int i = 0; i < settings->protect_count; ++i) {
+    const sr_protect_region& p = settings->protect[i];
+    rs.protect.push_back(sr::ProtectRegion{p.t0, p.t1, p.x, p.y, p.width, p.height});
+  }
+  if (settings->debug_dir) rs.debug_dir = settings->debug_dir;
+  if (settings->debug_every > 0) rs.debug_every = settings->debug_every;
+  rs.threads = settings->threads > 0 ? settings->threads : 1;
   sr_context* ctx = new (std::nothrow) sr_context;
   if (!ctx) {
     g_open_error = "out of memory";
@@ -156,6 +195,29 @@ void sr_output_size(const sr_context* ctx, int* width, int* height, int* eye_wid
   if (eye_height) *eye_height = g.eye.stored.height;
 }
 
+void sr_get_output_info(const sr_context* ctx, sr_output_info* info) {
+  if (!ctx || !info) return;
+  const sr::OutputGeometry& g = ctx->retargeter.output_geometry();
+  *info = sr_output_info{};
+  info->width = g.packed.width;
+  info->height = g.packed.height;
+  // Half packings store each eye squeezed; shown, the frame is two display eyes.
+  sr::Size display = g.eye.display;
+  if (g.packing == sr::StereoLayout::kSbs || g.packing == sr::StereoLayout::kSbsHalf) display.width *= 2;
+  if (g.packing == sr::StereoLayout::kTab || g.packing == sr::StereoLayout::kTabHalf) display.height *= 2;
+  info->display_width = display.width;
+  info->display_height = display.height;
+  info->eye_width = g.eye.stored.width;
+  info->eye_height = g.eye.stored.height;
+  info->eye_display_width = g.eye.display.width;
+  info->eye_display_height = g.eye.display.height;
+  info->packing = sr::stereo_layout_name(g.packing);
+  info->eyes = g.eyes;
+  info->anaglyph = g.anaglyph ? 1 : 0;
+  info->eye_source[0] = g.eye_source[0];
+  info->eye_source[1] = g.eye_source[1];
+}
+
 int sr_latency_frames(const sr_context* ctx) { return ctx ? ctx->retargeter.latency_frames() : 0; }
 
 int sr_send_frame(sr_context* ctx, const sr_picture* left, const sr_picture* right) {
@@ -170,6 +232,106 @@ int sr_send_frame(sr_context* ctx, const sr_picture* left, const sr_picture* rig
   });
 }
 
+int sr_input_pictures(sr_context* ctx, sr_picture* left, sr_picture* right) {
+  if (!ctx || !left) return no_context();
+  return guarded(&ctx->error, [&] {
+    sr::Image420 *l = nullptr, *r = nullptr;
+    const sr::Status s = ctx->retargeter.input_slot(&l, &r);
+    if (!s.is_ok()) return fail(ctx, s);
+    to_picture(*l, 0, left);
+    if (r && right) to_picture(*r, 0, right);
+    return SR_OK;
+  });
+}
+
+int sr_commit_input(sr_context* ctx, int64_t pts) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] { return fail(ctx, ctx->retargeter.commit_input(pts)); });
+}
+
+int sr_frame_mesh(const sr_context* ctx, int output_eye, sr_mesh* mesh) {
+  if (!ctx || !mesh || output_eye < 0 || output_eye > 1) return SR_EINVAL;
+  const sr::WarpMesh& m = ctx->retargeter.mesh(output_eye);
+  // sr_vertex and Vec2f are both two floats, x then y.
+  static_assert(sizeof(sr_vertex) == sizeof(sr::Vec2f) && alignof(sr_vertex) == alignof(sr::Vec2f));
+  mesh->cols = m.cols;
+  mesh->rows = m.rows;
+  mesh->source = reinterpret_cast<const sr_vertex*>(m.source.data());
+  mesh->output = reinterpret_cast<const sr_vertex*>(m.output.data());
+  mesh->crop_x = m.crop.x;
+  mesh->crop_y = m.crop.y;
+  mesh->crop_width = m.crop.width;
+  mesh->crop_height = m.crop.height;
+  return SR_OK;
+}
+
+int sr_source_picture(const sr_context* ctx, sr_picture* out) {
+  if (!ctx || !out) return SR_EINVAL;
+  const sr::Image420* source = ctx->retargeter.pulled_source();
+  if (!source) return SR_EAGAIN;
+  // Read-only for the caller, as a received picture.
+  to_picture(*const_cast<sr::Image420*>(source), 0, out);
+  return SR_OK;
+}
+
+int sr_change_target(sr_context* ctx, int target_width, int target_height) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error,
+                 [&] { return fail(ctx, ctx->retargeter.change_target(sr::Size{target_width, target_height})); });
+}
+
+int sr_change_source(sr_context* ctx, int eye_width, int eye_height, int display_width, int display_height) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] {
+    sr::EyeGeometry eye;
+    eye.stored = {eye_width, eye_height};
+    eye.display = {display_width ? display_width : eye_width, display_height ? display_height : eye_height};
+    return fail(ctx, ctx->retargeter.change_source(eye));
+  });
+}
+
+size_t sr_pool_bytes(const sr_context* ctx) { return ctx ? ctx->retargeter.pool_bytes() : 0; }
+
+size_t sr_pool_bytes_for_source(const sr_context* ctx, int eye_width, int eye_height) {
+  return ctx ? ctx->retargeter.pool_bytes_for_source(sr::Size{eye_width, eye_height}) : 0;
+}
+
+void sr_get_stats(const sr_context* ctx, sr_stats* out) {
+  if (!ctx || !out) return;
+  const sr::RetargetStats& s = ctx->retargeter.stats();
+  *out = sr_stats{};
+  out->frames_in = s.frames_in;
+  out->frames_out = s.frames_out;
+  out->analysis_seconds = s.analysis_seconds;
+  out->solve_seconds = s.solve_seconds;
+  out->render_seconds = s.render_seconds;
+  out->uncovered_pixels = s.uncovered_pixels;
+  out->scene_cuts = s.scene_cuts;
+  out->windows = s.windows;
+  out->fallback_windows = s.fallback_windows;
+  out->degenerate_windows = s.degenerate_windows;
+  out->nonconverged_windows = s.nonconverged_windows;
+  out->nan_windows = s.nan_windows;
+  out->fold_windows = s.fold_windows;
+  out->coverage_windows = s.coverage_windows;
+  out->iterations_total = s.iterations_total;
+  out->iterations_max = s.iterations_max;
+  out->residual_max = s.residual_max;
+  out->error_px_max = s.error_px_max;
+  out->fold_repairs = s.fold_repairs;
+  out->coverage_repairs = s.coverage_repairs;
+  out->fold_spreads = s.fold_spreads;
+  out->fold_spread_px_max = s.fold_spread_px_max;
+  out->regions_total = s.regions_total;
+  out->degenerate_frames_uniform = s.degenerate_frames_uniform;
+  out->degenerate_frames_filled = s.degenerate_frames_filled;
+  static_assert(SR_MAX_FALLBACK_RECORDS == sr::RetargetStats::kMaxFallbackRecords);
+  out->fallback_records_kept = s.fallback_records_kept;
+  for (int i = 0; i < s.fallback_records_kept; ++i)
+    out->fallback_records[i] = sr_fallback{s.fallback_records[i].first_frame, s.fallback_records[i].frames,
+                                           s.fallback_records[i].reason};
+}
+
 int sr_receive_frame(sr_context* ctx, sr_picture* out) {
   if (!ctx || !out) return no_context();
   return guarded(&ctx->error, [&] {
@@ -178,14 +340,7 @@ int sr_receive_frame(sr_context* ctx, sr_picture* out) {
     const sr::Status s = ctx->retargeter.pull(&frame, &pts);
     if (!s.is_ok()) return fail(ctx, s);
     // The picture is read-only for the caller; the C struct has no const.
-    auto* image = const_cast<sr::Image420*>(frame);
-    for (int p = 0; p < sr::Image420::kPlanes; ++p) {
-      out->data[p] = image->data(p);
-      out->stride[p] = image->stride(p);
-    }
-    out->width = frame->width();
-    out->height = frame->height();
-    out->pts = pts;
+    to_picture(*const_cast<sr::Image420*>(frame), pts, out);
     return SR_OK;
   });
 }

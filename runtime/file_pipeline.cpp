@@ -21,7 +21,8 @@ extern "C" {
 #include "runtime/decode_stage.h"
 #include "runtime/frame_hash.h"
 #include "runtime/output_sink.h"
-#include "runtime/retargeter.h"
+#include "runtime/methods.h"
+#include "runtime/stereoretarget.h"
 #include "runtime/warp_export.h"
 
 namespace sr {
@@ -76,28 +77,59 @@ Status write_stats_json(const std::string& path, const nlohmann::json& stats) {
   return Status::ok();
 }
 
-// The display size of a packed frame: half packings are stored squeezed.
-Size packed_display_size(const OutputGeometry& g) {
-  switch (g.packing) {
-    case StereoLayout::kSbs:
-    case StereoLayout::kSbsHalf: return {2 * g.eye.display.width, g.eye.display.height};
-    case StereoLayout::kTab:
-    case StereoLayout::kTabHalf: return {g.eye.display.width, 2 * g.eye.display.height};
-    default: return g.eye.display;
+// A status from a code of the C interface and its message.
+Status from_code(int code, const std::string& message) {
+  switch (code) {
+    case SR_OK: return Status::ok();
+    case SR_EAGAIN: return Status::again();
+    case SR_EOF: return Status::eof();
+    case SR_ENOMEM: return Status(StatusCode::kNoMemory, message);
+    case SR_EINTERNAL: return Status(StatusCode::kInternal, message);
+    default: return invalid_argument(message);
   }
+}
+
+// The run retargets through the C interface a player links (runtime/
+// stereoretarget.h): this is its RAII holder.
+struct Context {
+  sr_context* ctx = nullptr;
+  ~Context() { sr_close(&ctx); }
+  Status status(int code) const { return from_code(code, sr_error_message(ctx)); }
+};
+
+// The output geometry of the C interface, with the packing as our enum.
+struct Geometry {
+  sr_output_info info{};
+  StereoLayout packing = StereoLayout::kMono;
+  Size packed, packed_display, eye_stored, eye_display;
+};
+Geometry output_geometry(const sr_context* ctx) {
+  Geometry g;
+  sr_get_output_info(ctx, &g.info);
+  g.packing = parse_stereo_layout(g.info.packing).value_or(StereoLayout::kMono);
+  g.packed = {g.info.width, g.info.height};
+  g.packed_display = {g.info.display_width, g.info.display_height};
+  g.eye_stored = {g.info.eye_width, g.info.eye_height};
+  g.eye_display = {g.info.eye_display_width, g.info.eye_display_height};
+  return g;
+}
+
+// A picture of the C interface as an Image420 view (no copy).
+void view_of(const sr_picture& picture, Image420* view) {
+  view->wrap(picture.width, picture.height, picture.data, picture.stride);
 }
 
 // --aspect display: a window of a new shape retargets to that shape (the
 // target keeps the source's height when the window is wider, its width when
 // it is narrower). `wanted` holds a shape not yet applied: the retargeter
 // takes one change at a time.
-Status follow_display(OutputSink& sink, Size source_display, Size* wanted, Retargeter* retargeter) {
+Status follow_display(OutputSink& sink, Size source_display, Size* wanted, const Context& context) {
   Size drawable;
   if (sink.take_resize(&drawable)) *wanted = drawable;
   if (wanted->width < 16 || wanted->height < 16) return Status::ok();  // none, or minimised
   Size target;
   SR_RETURN_IF_ERROR(target_size_from_aspect(source_display, wanted->width, wanted->height, &target));
-  const Status s = retargeter->change_target(target);
+  const Status s = context.status(sr_change_target(context.ctx, target.width, target.height));
   if (s.is_again()) return Status::ok();
   *wanted = {};
   return s;
@@ -151,13 +183,18 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     return invalid_argument("unknown --method '" + cl.method +
                             "' (floating, fixed, linear, crop, letterbox, nonlinear, widezoom)");
 
-  RetargetSettings settings;
+  sr_settings settings;
+  sr_default_settings(&settings);
   settings.eyes = two_files || layout != StereoLayout::kMono ? 2 : 1;
-  settings.source_eye = source_eye;
-  settings.target_eye_display = target;
-  settings.method = *method;
-  settings.out_layout = cl.out_layout;
-  settings.same_layout = two_files ? StereoLayout::kSbs : layout;
+  settings.eye_width = source_eye.stored.width;
+  settings.eye_height = source_eye.stored.height;
+  settings.display_width = source_eye.display.width;
+  settings.display_height = source_eye.display.height;
+  settings.target_width = target.width;
+  settings.target_height = target.height;
+  settings.method = cl.method.c_str();
+  settings.out_layout = out_layout_name(cl.out_layout);
+  settings.same_layout = stereo_layout_name(two_files ? StereoLayout::kSbs : layout);
   settings.frame_rate = info.frame_rate.to_double();
   settings.solver_cold = cl.solver_cold;
   settings.solver_check = cl.solver_check;
@@ -165,17 +202,22 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   settings.grid_rows = cl.grid_rows;
   settings.window = cl.window;
   settings.stride = cl.stride;
-  settings.protect = cl.protect;
-  settings.debug_dir = cl.debug_dir;
+  std::vector<sr_protect_region> protect;
+  for (const ProtectRegion& p : cl.protect) protect.push_back({p.t0, p.t1, p.x, p.y, p.width, p.height});
+  settings.protect = protect.data();
+  settings.protect_count = static_cast<int>(protect.size());
+  settings.debug_dir = cl.debug_dir.empty() ? nullptr : cl.debug_dir.c_str();
   settings.debug_every = cl.debug_every;
-  Retargeter retargeter;
-  SR_RETURN_IF_ERROR(retargeter.open(settings));
-  const OutputGeometry& geometry = retargeter.output_geometry();
+  settings.threads = std::min(cl.threads, 2);
+  Context context;
+  if (const int code = sr_open(&settings, &context.ctx); code != SR_OK) return from_code(code, sr_open_error());
+  sr_context* const ctx = context.ctx;
+  Geometry geometry = output_geometry(ctx);
 
   // --- outputs
   SinkSettings sink_settings;
   sink_settings.frame_size = geometry.packed;
-  sink_settings.frame_display = packed_display_size(geometry);
+  sink_settings.frame_display = geometry.packed_display;
   sink_settings.layout = geometry.packing;
   sink_settings.original_size = source_eye.stored;
   sink_settings.original_display = source_eye.display;
@@ -194,16 +236,19 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       if (!done && *sink) (*sink)->abort();
     }
   } sink_guard{&sink};
-  Size shown_frame = geometry.packed;
   Size display_wanted = cl.aspect_from_display ? sink->drawable_size() : Size{};
   WarpExporter exporter;
   if (!cl.export_warp.empty())
-    SR_RETURN_IF_ERROR(exporter.open(cl.export_warp, cl.method, source_eye.display, geometry.eye.display,
-                                     retargeter.mesh(0).cols, retargeter.mesh(0).rows, geometry.eyes));
+  {
+    sr_mesh grid{};
+    SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, 0, &grid)));
+    SR_RETURN_IF_ERROR(exporter.open(cl.export_warp, cl.method, source_eye.display, geometry.eye_display, grid.cols,
+                                     grid.rows, geometry.info.eyes));
+  }
   FrameRecorder recorder;
   FrameVerifier verifier;
   const std::string hash_header = "output " + size_text(geometry.packed) + " " + stereo_layout_name(geometry.packing) +
-                                  " eye " + size_text(geometry.eye.stored) + " method " + cl.method;
+                                  " eye " + size_text(geometry.eye_stored) + " method " + cl.method;
   if (!cl.record.empty()) SR_RETURN_IF_ERROR(recorder.open(cl.record, hash_header));
   if (!cl.verify.empty()) SR_RETURN_IF_ERROR(verifier.open(cl.verify));
   AVPacket* audio_packet = av_packet_alloc();
@@ -216,7 +261,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   // With two threads or more, decoding runs on a thread of its own.
   DecodeStage decode;
   SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
-  const double pool_mib = static_cast<double>(retargeter.pool_bytes() + decode.pool_bytes()) / (1024.0 * 1024.0);
+  const double pool_mib = static_cast<double>(sr_pool_bytes(ctx) + decode.pool_bytes()) / (1024.0 * 1024.0);
   if (cl.max_memory_mib > 0 && pool_mib > cl.max_memory_mib) {
     char text[160];
     std::snprintf(text, sizeof(text), "the frame pools need %.1f MiB, over --max-memory %d MiB", pool_mib,
@@ -253,46 +298,54 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     }
   };
   constexpr double kAllAudio = std::numeric_limits<double>::infinity();
+  Image420 frame_view, original_view;
   auto drain_output = [&]() -> Status {
     for (;;) {
-      const Image420* frame = nullptr;
-      int64_t pts = 0;
+      sr_picture picture{};
       Status s;
       {
         platform::ProjectScope scope;
-        s = retargeter.pull(&frame, &pts);
+        s = context.status(sr_receive_frame(ctx, &picture));
       }
       if (s.is_again() || s.is_eof()) return Status::ok();
       SR_RETURN_IF_ERROR(s);
+      const int64_t pts = picture.pts;
       const double t0 = platform::monotonic_seconds();
       if (frames_out == kWarmupFrames) platform::alloc_counter_arm();
+      if (!(Size{picture.width, picture.height} == geometry.packed)) {
+        // The target followed a resized window (--aspect display).
+        geometry = output_geometry(ctx);
+        SR_RETURN_IF_ERROR(sink->set_frame_size(geometry.packed, geometry.packed_display));
+      }
+      view_of(picture, &frame_view);
       if (recorder.is_open() || verifier.is_open()) {
         platform::ProjectScope scope;
-        for (int e = 0; e < (geometry.anaglyph ? 1 : geometry.eyes); ++e) {
-          EyeHash h = hash_eye(*frame, eye_rect(geometry.packing, geometry.packed, e));
+        for (int e = 0; e < (geometry.info.anaglyph ? 1 : geometry.info.eyes); ++e) {
+          EyeHash h = hash_eye(frame_view, eye_rect(geometry.packing, geometry.packed, e));
           h.frame = frames_out;
-          h.eye = geometry.eye_source[e];
+          h.eye = geometry.info.eye_source[e];
           h.pts = pts;
           if (recorder.is_open()) SR_RETURN_IF_ERROR(recorder.add(h));
           if (verifier.is_open()) SR_RETURN_IF_ERROR(verifier.check(h));
         }
       }
-      if (!(geometry.packed == shown_frame)) {
-        // The target followed a resized window (--aspect display).
-        SR_RETURN_IF_ERROR(sink->set_frame_size(geometry.packed, packed_display_size(geometry)));
-        shown_frame = geometry.packed;
-      }
       // After a size change the source no longer has the size the sink's
       // "original" view was opened with: that view goes (display only).
-      const Image420* original = retargeter.pulled_source();
-      if (original && (original->width() != sink_settings.original_size.width ||
-                       original->height() != sink_settings.original_size.height))
-        original = nullptr;
-      SR_RETURN_IF_ERROR(sink->write_video(*frame, original, pts));
+      const Image420* original = nullptr;
+      sr_picture source{};
+      if (sr_source_picture(ctx, &source) == SR_OK && source.width == sink_settings.original_size.width &&
+          source.height == sink_settings.original_size.height) {
+        view_of(source, &original_view);
+        original = &original_view;
+      }
+      SR_RETURN_IF_ERROR(sink->write_video(frame_view, original, pts));
       if (exporter.is_open()) {
         platform::ProjectScope scope;
-        const WarpMesh* meshes[2] = {&retargeter.mesh(0), &retargeter.mesh(geometry.eyes - 1)};
-        SR_RETURN_IF_ERROR(exporter.write_frame(frames_out, pts, meshes, geometry.eye_source.data(), geometry.eyes));
+        sr_mesh meshes[2];
+        SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, 0, &meshes[0])));
+        SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, geometry.info.eyes - 1, &meshes[1])));
+        SR_RETURN_IF_ERROR(
+            exporter.write_frame(frames_out, pts, meshes, geometry.info.eye_source, geometry.info.eyes));
       }
       const double video_end_seconds = pts * video_tb + frame_seconds;
       SR_RETURN_IF_ERROR(copy_audio(video_end_seconds + sink->audio_lead_seconds()));
@@ -315,14 +368,15 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   std::string refused_why;
   auto reopen_for_new_size = [&]() -> Status {
     const Size new_size = readers[0].pending_size();
-    SR_RETURN_IF_ERROR(retargeter.flush());
+    SR_RETURN_IF_ERROR(context.status(sr_flush(ctx)));
     SR_RETURN_IF_ERROR(drain_output());
     EyeGeometry eye;
     Status s = exporter.is_open() ? unsupported("--export-warp describes one source size")
                                   : eye_geometry(layout, new_size, &eye);
     if (s.is_ok() && cl.max_memory_mib > 0) {
       const double mib =
-          static_cast<double>(decode.pool_bytes_for(new_size) + retargeter.pool_bytes_for_source(eye.stored)) /
+          static_cast<double>(decode.pool_bytes_for(new_size) +
+                              sr_pool_bytes_for_source(ctx, eye.stored.width, eye.stored.height)) /
           (1024.0 * 1024.0);
       if (mib > cl.max_memory_mib) {
         char text[160];
@@ -331,14 +385,16 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         s = Status(StatusCode::kNoMemory, text);
       }
     }
-    if (s.is_ok()) s = retargeter.change_source(eye);
+    if (s.is_ok())
+      s = context.status(
+          sr_change_source(ctx, eye.stored.width, eye.stored.height, eye.display.width, eye.display.height));
     if (s.is_ok()) {
       readers[0].accept_new_size();
       source_eye = eye;
       ++reopened;
     } else {
       readers[0].fit_new_size();
-      retargeter.reset();  // flushed: take input again, under the old size
+      sr_reset(ctx);  // flushed: take input again, under the old size
       if (refused_why.empty()) refused_why = s.message();
     }
     return decode.resume();
@@ -355,9 +411,9 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     if ((stop_signal = platform::stop_signal()) != 0) return Status::ok();
     if ((user_quit = sink->quit_requested())) return Status::ok();
     if (cl.aspect_from_display)
-      SR_RETURN_IF_ERROR(follow_display(*sink, source_eye.display, &display_wanted, &retargeter));
-    Image420 *left = nullptr, *right = nullptr;
-    Status s = retargeter.input_slot(&left, &right);
+      SR_RETURN_IF_ERROR(follow_display(*sink, source_eye.display, &display_wanted, context));
+    sr_picture left_picture{}, right_picture{};
+    Status s = context.status(sr_input_pictures(ctx, &left_picture, &right_picture));
     if (s.is_again()) {
       SR_RETURN_IF_ERROR(drain_output());
       continue;
@@ -370,6 +426,11 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     if (s.is_ok()) {
       platform::ProjectScope scope;
       pts = decoded->pts;
+      Image420 left_view, right_view;
+      view_of(left_picture, &left_view);
+      if (settings.eyes == 2) view_of(right_picture, &right_view);
+      Image420* left = &left_view;
+      Image420* right = &right_view;
       if (two_files) {
         copy_rect(decoded->image[0], ImageRect{0, 0, info.size.width, info.size.height}, *left);
         copy_rect(decoded->image[1], ImageRect{0, 0, info.size.width, info.size.height}, *right);
@@ -389,7 +450,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       break;
     }
     SR_RETURN_IF_ERROR(s);
-    SR_RETURN_IF_ERROR(retargeter.commit_input(pts));
+    SR_RETURN_IF_ERROR(context.status(sr_commit_input(ctx, pts)));
     SR_RETURN_IF_ERROR(drain_output());
   }
   return Status::ok();
@@ -402,7 +463,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     sink_guard.done = true;
     return sink->close();
   }
-  if (Status s = retargeter.flush(); !s.is_ok() && loop_error.is_ok()) loop_error = s;
+  if (Status s = context.status(sr_flush(ctx)); !s.is_ok() && loop_error.is_ok()) loop_error = s;
   if (loop_error.is_ok() || loop_error.code() != StatusCode::kIoError)
     if (Status s = drain_output(); !s.is_ok() && loop_error.is_ok()) loop_error = s;
   if (!loop_error.is_ok() || stop_signal != 0) {
@@ -464,7 +525,8 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
          " time(s); the audio after each step was shifted to follow on");
 
   if (!cl.stats_json.empty()) {
-    const RetargetStats& rs = retargeter.stats();
+    sr_stats rs;
+    sr_get_stats(ctx, &rs);
     const double per_frame = 1000.0 / static_cast<double>(frames_out);
     nlohmann::json stats;
     stats["frames"] = frames_out;
@@ -479,7 +541,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     if (peak_rss_at_checkpoint >= 0) stats["peak_rss_mib_at_frame_300"] = peak_rss_at_checkpoint;
     stats["pool_mib"] = pool_mib;
     stats["method"] = cl.method;
-    stats["latency_frames"] = retargeter.latency_frames();
+    stats["latency_frames"] = sr_latency_frames(ctx);
     stats["input"] = {{"size", {first_input_size.width, first_input_size.height}},
                       {"eye_size", {source_eye.display.width, source_eye.display.height}},
                       {"layout", two_files ? "two-files" : stereo_layout_name(layout)},
@@ -490,10 +552,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                       {"restamped_audio", readers[0].restamped_audio()},
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},
-                       {"eye_size", {geometry.eye.display.width, geometry.eye.display.height}},
-                       {"layout", geometry.anaglyph ? out_layout_name(cl.out_layout)
+                       {"eye_size", {geometry.eye_display.width, geometry.eye_display.height}},
+                       {"layout", geometry.info.anaglyph ? out_layout_name(cl.out_layout)
                                   : geometry.packing != StereoLayout::kMono ? stereo_layout_name(geometry.packing)
-                                  : geometry.eye_source[0] == 0           ? "left"
+                                  : geometry.info.eye_source[0] == 0      ? "left"
                                                                           : "right"}};
     stats["render"] = {{"uncovered_pixels", rs.uncovered_pixels}};
     stats["scene_cuts"] = rs.scene_cuts;

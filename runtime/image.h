@@ -30,6 +30,18 @@ class Image420 {
   // Sizes the image; reallocates only when the size changes. Contents are
   // zeroed luma / neutral chroma (black).
   void allocate(int width, int height);
+  // A view of planes someone else owns (a picture of the C interface):
+  // nothing is allocated or copied, and the planes must outlive the view.
+  // The view owns no storage (storage_bytes() is 0).
+  void wrap(int width, int height, uint8_t* const data[kPlanes], const int stride[kPlanes]) {
+    storage_ = {};
+    width_ = width;
+    height_ = height;
+    for (int p = 0; p < kPlanes; ++p) {
+      data_[p] = data[p];
+      stride_[p] = stride[p];
+    }
+  }
   bool empty() const { return width_ == 0; }
 
   int width() const { return width_; }

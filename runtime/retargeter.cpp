@@ -78,6 +78,14 @@ Status Retargeter::open(const RetargetSettings& settings) {
   change_pending_ = false;
   generation_ = geometry_generation_ = 0;
   last_source_ = nullptr;
+  if (settings.threads < 1 || settings.threads > 2)
+    return invalid_argument("the retargeter renders on 1 or 2 threads, not " + std::to_string(settings.threads));
+  if (settings.threads == 2 && !render_worker_) {
+    render_worker_ = std::make_unique<RenderWorker>();
+    SR_RETURN_IF_ERROR(render_worker_->start());
+  } else if (settings.threads == 1) {
+    render_worker_.reset();
+  }
 
   if (warp) {
     if (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window)
@@ -381,15 +389,29 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
     }
   }
   const double t1 = platform::monotonic_seconds();
-  for (int e = 0; e < geometry_.eyes; ++e) {
+  // With a render thread, eye 1 renders there while eye 0 renders here.
+  const bool parallel = render_worker_ && geometry_.eyes == 2;
+  if (parallel)
+    render_worker_->post(&renderers_[1], &slot.eye[geometry_.eye_source[1]], settings_.source_eye.display,
+                         last_meshes_[1], &out_eye_[1]);
+  Status rendered;
+  for (int e = 0; e < (parallel ? 1 : geometry_.eyes) && rendered.is_ok(); ++e) {
     // No fill per frame: open() left the eyes black and pixels no mesh covers
     // (letterbox bars) are never written, so they stay black. A pixel a warp
     // failed to cover keeps its last value and is counted in uncovered_pixels.
     RenderStats render_stats;
-    SR_RETURN_IF_ERROR(renderers_[e].render(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display,
-                                            *last_meshes_[e], out_eye_[e], &render_stats));
+    rendered = renderers_[e].render(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display,
+                                    *last_meshes_[e], out_eye_[e], &render_stats);
     stats_.uncovered_pixels += render_stats.uncovered_pixels;
   }
+  if (parallel) {
+    // Always waited for, even after an error here: the job uses our buffers.
+    RenderStats render_stats;
+    Status other = render_worker_->wait(&render_stats);
+    stats_.uncovered_pixels += render_stats.uncovered_pixels;
+    if (rendered.is_ok()) rendered = std::move(other);
+  }
+  SR_RETURN_IF_ERROR(rendered);
   if (geometry_.anaglyph) {
     // BT.709: the matrix of HD sources; the mix is a display convenience.
     SR_RETURN_IF_ERROR(make_anaglyph(out_eye_[0], out_eye_[1], geometry_.anaglyph_kind, YuvMatrix::kBt709, packed_));

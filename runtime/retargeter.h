@@ -20,7 +20,8 @@
 // Memory: every buffer (the input ring of W + 1 frame pairs, their
 // significance and meshes, the output eyes and the packed output) is
 // allocated in open(); commit and pull never allocate (tests/test_alloc.cpp).
-// Thread safety: one thread at a time.
+// Thread safety: one thread at a time calls it (with threads = 2 it renders
+// eye 1 on a thread of its own, runtime/render_worker.h).
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -35,6 +36,7 @@
 #include "runtime/methods.h"
 #include "runtime/options.h"
 #include "runtime/render.h"
+#include "runtime/render_worker.h"
 #include "runtime/scene_cut.h"
 #include "runtime/status.h"
 #include "solver/grid_significance.h"
@@ -59,6 +61,7 @@ struct RetargetSettings {
   std::vector<ProtectRegion> protect;
   std::string debug_dir;                          // --debug-dir (empty: none)
   int debug_every = 30;                           // --debug-every
+  int threads = 1;                                // 2: the eyes render on two threads
 };
 
 // What an output frame looks like, resolved from the settings.
@@ -215,6 +218,7 @@ class Retargeter {
   std::unique_ptr<WarpSolver> solver_;
   std::vector<const GridSignificance*> window_significance_;
   RetargetStats stats_;
+  std::unique_ptr<RenderWorker> render_worker_;  // threads == 2
 };
 
 }  // namespace sr

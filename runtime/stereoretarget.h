@@ -24,6 +24,7 @@
 #ifndef STEREORETARGET_H
 #define STEREORETARGET_H
 
+#include <stddef.h>
 #include <stdint.h>
 
 #ifdef __cplusplus
@@ -45,14 +46,36 @@ extern "C" {
 
 typedef struct sr_context sr_context;
 
+typedef struct sr_protect_region {
+  double t0, t1;                /* seconds of the stream (pts / frame_rate) */
+  int x, y, width, height;      /* display pixels of the source eye */
+} sr_protect_region;
+
+/* Fields may be added at the end in later versions: fill with
+ * sr_default_settings, then set what you need. */
 typedef struct sr_settings {
   int eyes;                     /* 2 for stereo, 1 for mono */
   int eye_width, eye_height;    /* each source eye as stored */
   int display_width, display_height; /* each source eye as shown (0: as stored) */
   int target_width, target_height;   /* each output eye as shown; or 0 and an aspect: */
   int aspect_w, aspect_h;            /* target aspect, e.g. 4:3 (used when target_width is 0) */
-  const char *method;           /* "linear" (default), "crop", "letterbox" */
-  const char *out_layout;       /* "sbs" (default for stereo), "sbs-half", "tab", "tab-half", "left", "right" */
+  const char *method;           /* "floating", "fixed", "linear" (default), "crop", "letterbox",
+                                   "nonlinear", "widezoom" */
+  const char *out_layout;       /* "same" (default), "sbs", "sbs-half", "tab", "tab-half", "left", "right",
+                                   "anaglyph", "anaglyph-dubois" */
+  const char *same_layout;      /* what "same" packs as: the input's "sbs" (default), "sbs-half", "tab",
+                                   "tab-half", "mono" */
+  double frame_rate;            /* frames per second of the pts (protect times); 0: 30 */
+  /* The warp methods (floating, fixed): */
+  int grid_cols, grid_rows;     /* mesh cells per eye (0: about 32 x 18) */
+  int window, stride;           /* frames solved together, and by how many the window slides (0: 30, 8) */
+  int solver_cold;              /* nonzero: start every window cold (to measure the warm start) */
+  int solver_check;             /* nonzero: also solve every window to convergence (sr_stats.error_px_max) */
+  const sr_protect_region *protect; /* content the user marks as significant (copied at open) */
+  int protect_count;
+  const char *debug_dir;        /* PNG images of the analysis every debug_every frames (NULL: none) */
+  int debug_every;              /* 0: 30 */
+  int threads;                  /* threads that render (the eyes in parallel): 1 (default) or 2 */
 } sr_settings;
 
 typedef struct sr_picture {
@@ -62,6 +85,58 @@ typedef struct sr_picture {
   int64_t pts;
 } sr_picture;
 
+/* What an output frame is. */
+typedef struct sr_output_info {
+  int width, height;                 /* the packed frame, stored pixels */
+  int display_width, display_height; /* the packed frame as shown (half packings are stored squeezed) */
+  int eye_width, eye_height;         /* an output eye, stored */
+  int eye_display_width, eye_display_height; /* an output eye as shown */
+  const char *packing;               /* "sbs", "sbs-half", "tab", "tab-half", or "mono" (one eye, anaglyph) */
+  int eyes;                          /* eyes rendered (2 for a stereo packing and for anaglyph) */
+  int anaglyph;                      /* nonzero: both eyes mixed into one picture */
+  int eye_source[2];                 /* the source eye (0 left, 1 right) of output eye i */
+} sr_output_info;
+
+/* The warp of one output eye of a frame: output pixel (u, v) shows the warped
+ * point (crop_x + u + 0.5, crop_y + v + 0.5); the warped frame maps to the
+ * source eye through the mesh, vertex by vertex. Display pixels of the eye
+ * (pixel i spans [i, i + 1)); vertex (c, r) at index r * (cols + 1) + c. */
+typedef struct sr_vertex {
+  float x, y;
+} sr_vertex;
+typedef struct sr_mesh {
+  int cols, rows;               /* cells; (cols + 1) x (rows + 1) vertices */
+  const sr_vertex *source;      /* the vertices on the source eye */
+  const sr_vertex *output;      /* the same vertices in the warped frame */
+  float crop_x, crop_y;         /* the critical region shown, in warped coordinates */
+  int crop_width, crop_height;
+} sr_mesh;
+
+/* One window that fell back to the linear method. */
+typedef struct sr_fallback {
+  int64_t first_frame;          /* input frame index of the window's first frame */
+  int frames;
+  const char *reason;           /* "degenerate", "nan", "no convergence", "fold", "coverage" (static) */
+} sr_fallback;
+
+#define SR_MAX_FALLBACK_RECORDS 32
+typedef struct sr_stats {
+  int64_t frames_in, frames_out;
+  double analysis_seconds, solve_seconds, render_seconds; /* time spent in each stage */
+  int64_t uncovered_pixels, scene_cuts;
+  /* The warp methods, per solved window: */
+  int64_t windows, fallback_windows;
+  int64_t degenerate_windows, nonconverged_windows, nan_windows, fold_windows, coverage_windows; /* by reason */
+  int64_t iterations_total, iterations_max;
+  double residual_max, error_px_max;  /* error_px_max with solver_check only */
+  int64_t fold_repairs, coverage_repairs, fold_spreads;
+  double fold_spread_px_max;          /* largest shown vertex move of a fold spread, output px */
+  int64_t regions_total;              /* analysis regions summed over frames */
+  int64_t degenerate_frames_uniform, degenerate_frames_filled;
+  int fallback_records_kept;          /* the first SR_MAX_FALLBACK_RECORDS fallback windows */
+  sr_fallback fallback_records[SR_MAX_FALLBACK_RECORDS];
+} sr_stats;
+
 /* Fills `settings` with the defaults (zeros and NULLs are defaults too). */
 SR_API void sr_default_settings(sr_settings *settings);
 /* On failure *out is NULL and the return value says why; sr_open_error()
@@ -70,10 +145,39 @@ SR_API int sr_open(const sr_settings *settings, sr_context **out);
 SR_API const char *sr_open_error(void);
 /* The output frame size and per-eye size (stored pixels). */
 SR_API void sr_output_size(const sr_context *ctx, int *width, int *height, int *eye_width, int *eye_height);
+/* All of the output geometry. It changes after sr_change_target, at the
+ * first frame of the new target: compare after each receive. */
+SR_API void sr_get_output_info(const sr_context *ctx, sr_output_info *info);
 /* Frames between a send and the receive that returns it. */
 SR_API int sr_latency_frames(const sr_context *ctx);
 SR_API int sr_send_frame(sr_context *ctx, const sr_picture *left, const sr_picture *right);
+/* Without the copy of sr_send_frame: the context's next input eyes, to be
+ * written by the caller (right untouched for mono), then committed with
+ * their pts. SR_EAGAIN when full: receive first. */
+SR_API int sr_input_pictures(sr_context *ctx, sr_picture *left, sr_picture *right);
+SR_API int sr_commit_input(sr_context *ctx, int64_t pts);
 SR_API int sr_receive_frame(sr_context *ctx, sr_picture *out);
+/* The warp of the frame last received, for output eye 0 or 1 (baselines too:
+ * every method is a mesh; before the first frame, its grid is still right).
+ * Valid until the next receive. */
+SR_API int sr_frame_mesh(const sr_context *ctx, int output_eye, sr_mesh *mesh);
+/* The source eye behind the frame last received (output eye 0's), as the
+ * context holds it; valid until the next sr_input_pictures / sr_send_frame. */
+SR_API int sr_source_picture(const sr_context *ctx, sr_picture *out);
+/* A new per-eye target (display geometry), e.g. the window was resized. The
+ * frames held are finished for the old target. SR_EAGAIN while an earlier
+ * change has not reached the output yet: ask again later. A resize
+ * allocates; the frames between resizes do not. */
+SR_API int sr_change_target(sr_context *ctx, int target_width, int target_height);
+/* The source eyes changed size mid-stream: flush and drain first. Reopens
+ * what is sized from the source and keeps the target, the output and the
+ * stats; on failure the old size stays open. */
+SR_API int sr_change_source(sr_context *ctx, int eye_width, int eye_height, int display_width, int display_height);
+/* Bytes of the picture pools allocated at open, and what they would be
+ * after sr_change_source to eyes of that stored size. */
+SR_API size_t sr_pool_bytes(const sr_context *ctx);
+SR_API size_t sr_pool_bytes_for_source(const sr_context *ctx, int eye_width, int eye_height);
+SR_API void sr_get_stats(const sr_context *ctx, sr_stats *stats);
 SR_API int sr_flush(sr_context *ctx);
 SR_API void sr_reset(sr_context *ctx);
 SR_API void sr_close(sr_context **ctx);

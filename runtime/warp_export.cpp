@@ -29,9 +29,9 @@ Status WarpExporter::open(const std::string& path, const std::string& method, Si
 }
 
 namespace {
-void write_points(std::FILE* f, const std::vector<Vec2f>& points) {
+void write_points(std::FILE* f, const sr_vertex* points, std::size_t count) {
   std::fputc('[', f);
-  for (std::size_t i = 0; i < points.size(); ++i)
+  for (std::size_t i = 0; i < count; ++i)
     // %.9g round-trips a float exactly.
     std::fprintf(f, i ? ",%.9g,%.9g" : "%.9g,%.9g", static_cast<double>(points[i].x),
                  static_cast<double>(points[i].y));
@@ -39,18 +39,19 @@ void write_points(std::FILE* f, const std::vector<Vec2f>& points) {
 }
 }  // namespace
 
-Status WarpExporter::write_frame(int64_t frame, int64_t pts, const WarpMesh* const* meshes, const int* source_eye,
+Status WarpExporter::write_frame(int64_t frame, int64_t pts, const sr_mesh* meshes, const int* source_eye,
                                  int eyes) {
   std::fprintf(file_, "{\"frame\":%lld,\"pts\":%lld,\"eyes\":[", static_cast<long long>(frame),
                static_cast<long long>(pts));
   for (int e = 0; e < eyes; ++e) {
-    const WarpMesh& m = *meshes[e];
+    const sr_mesh& m = meshes[e];
+    const std::size_t vertices = static_cast<std::size_t>(m.cols + 1) * (m.rows + 1);
     std::fprintf(file_, "%s{\"eye\":\"%s\",\"source_eye\":%d,\"crop\":[%.9g,%.9g,%d,%d],\"source\":", e ? "," : "",
-                 source_eye[e] == 0 ? "left" : "right", source_eye[e], static_cast<double>(m.crop.x),
-                 static_cast<double>(m.crop.y), m.crop.width, m.crop.height);
-    write_points(file_, m.source);
+                 source_eye[e] == 0 ? "left" : "right", source_eye[e], static_cast<double>(m.crop_x),
+                 static_cast<double>(m.crop_y), m.crop_width, m.crop_height);
+    write_points(file_, m.source, vertices);
     std::fputs(",\"output\":", file_);
-    write_points(file_, m.output);
+    write_points(file_, m.output, vertices);
     std::fputc('}', file_);
   }
   std::fputs("]}\n", file_);

@@ -17,6 +17,7 @@
 
 #include "runtime/mesh.h"
 #include "runtime/status.h"
+#include "runtime/stereoretarget.h"
 
 namespace sr {
 
@@ -27,7 +28,8 @@ class WarpExporter {
   Status open(const std::string& path, const std::string& method, Size source_eye, Size output_eye,
               int cols, int rows, int eyes);
   // `source_eye[i]` is the source eye (0 left, 1 right) of output eye i.
-  Status write_frame(int64_t frame, int64_t pts, const WarpMesh* const* meshes, const int* source_eye, int eyes);
+  // `meshes[i]` is output eye i's warp, as sr_frame_mesh gives it.
+  Status write_frame(int64_t frame, int64_t pts, const sr_mesh* meshes, const int* source_eye, int eyes);
   Status close();
   bool is_open() const { return file_ != nullptr; }
 

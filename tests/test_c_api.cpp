@@ -134,4 +134,182 @@ TEST(CApi, OutOfMemoryInOpenIsENOMEM) {
   EXPECT_EQ(WEXITSTATUS(status), 0);
 }
 
+// A textured eye that moves: a bright square over a gradient, shifted by
+// `shift` pixels, so the warp methods have content to find.
+void paint(sr_picture& pic, int shift, uint8_t square) {
+  for (int y = 0; y < pic.height; ++y)
+    for (int x = 0; x < pic.width; ++x) {
+      const bool inside = x >= 20 + shift && x < 44 + shift && y >= 16 && y < 40;
+      pic.data[0][y * pic.stride[0] + x] = inside ? square : static_cast<uint8_t>(40 + (x * 3 + y) % 90);
+    }
+  for (int p = 1; p < 3; ++p)
+    for (int y = 0; y < (pic.height + 1) / 2; ++y)
+      for (int x = 0; x < (pic.width + 1) / 2; ++x) pic.data[p][y * pic.stride[p] + x] = static_cast<uint8_t>(100 + p * 20);
+}
+
+// Runs `frames` moving frames through a context, by sr_send_frame (a copy)
+// or by writing into sr_input_pictures (no copy); returns every output luma
+// byte, in order.
+std::vector<uint8_t> run_frames(const sr_settings& s, int frames, bool zero_copy, sr_stats* stats = nullptr) {
+  sr_context* ctx = nullptr;
+  EXPECT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+  if (!ctx) return {};
+  std::vector<uint8_t> luma;
+  auto take = [&] {
+    sr_picture out{};
+    while (sr_receive_frame(ctx, &out) == SR_OK)
+      for (int y = 0; y < out.height; ++y) luma.insert(luma.end(), out.data[0] + y * out.stride[0], out.data[0] + y * out.stride[0] + out.width);
+  };
+  for (int i = 0; i < frames; ++i) {
+    if (zero_copy) {
+      sr_picture left{}, right{};
+      int rc;
+      while ((rc = sr_input_pictures(ctx, &left, &right)) == SR_EAGAIN) take();
+      EXPECT_EQ(rc, SR_OK) << sr_error_message(ctx);
+      EXPECT_EQ(left.width, s.eye_width);
+      paint(left, i, 230);
+      paint(right, i + 3, 230);
+      EXPECT_EQ(sr_commit_input(ctx, 1000 + i), SR_OK) << sr_error_message(ctx);
+    } else {
+      Picture left(s.eye_width, s.eye_height, 0, 1000 + i), right(s.eye_width, s.eye_height, 0, 1000 + i);
+      paint(left.pic, i, 230);
+      paint(right.pic, i + 3, 230);
+      int rc;
+      while ((rc = sr_send_frame(ctx, &left.pic, &right.pic)) == SR_EAGAIN) take();
+      EXPECT_EQ(rc, SR_OK) << sr_error_message(ctx);
+    }
+    take();
+  }
+  EXPECT_EQ(sr_flush(ctx), SR_OK);
+  take();
+  if (stats) sr_get_stats(ctx, stats);
+  sr_close(&ctx);
+  return luma;
+}
+
+// The warp methods are reachable from C with the window settings, and the
+// no-copy input gives the same bits as the copying one.
+TEST(CApi, FloatingWithWindowSettingsAndTheNoCopyInputGiveTheSameBits) {
+  sr_settings s = settings_for(128, 72, "floating");
+  s.window = 8;
+  s.stride = 4;
+  s.grid_cols = 8;
+  s.grid_rows = 4;
+  sr_stats copied{}, direct{};
+  const std::vector<uint8_t> a = run_frames(s, 20, false, &copied);
+  const std::vector<uint8_t> b = run_frames(s, 20, true, &direct);
+  const std::size_t frame_luma = static_cast<std::size_t>(2 * 96) * 72;
+  ASSERT_EQ(a.size(), 20 * frame_luma);
+  EXPECT_TRUE(a == b);
+  EXPECT_EQ(copied.frames_in, 20);
+  EXPECT_EQ(copied.frames_out, 20);
+  // W 8, S 4 over 20 frames: a window is solved whenever 8 frames are held
+  // (frames 0-7, 4-11, 8-15, 12-19; each emits its first 4), and the flush
+  // solves the last 4 (16-19) as the scene's final window.
+  EXPECT_EQ(copied.windows, 5);
+  EXPECT_EQ(copied.fallback_windows, 0);
+  EXPECT_GT(copied.iterations_total, 0);
+  EXPECT_EQ(direct.windows, copied.windows);
+  EXPECT_EQ(direct.iterations_total, copied.iterations_total);
+  // Two threads render the eyes: the same bits.
+  s.threads = 2;
+  EXPECT_TRUE(run_frames(s, 20, true) == a);
+  // The linear method differs from the warp on this content.
+  s.method = "linear";
+  EXPECT_FALSE(run_frames(s, 20, true) == a);
+}
+
+TEST(CApi, LatencyOutputInfoAndMeshDescribeTheRun) {
+  sr_settings s = settings_for(128, 72, "floating");
+  s.window = 12;
+  s.stride = 4;
+  s.out_layout = "sbs-half";
+  sr_context* ctx = nullptr;
+  ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+  EXPECT_EQ(sr_latency_frames(ctx), 11);
+  sr_output_info info{};
+  sr_get_output_info(ctx, &info);
+  // 4:3 of a 128x72 eye is 96x72; sbs-half stores each eye at half width.
+  EXPECT_EQ(info.eye_display_width, 96);
+  EXPECT_EQ(info.eye_display_height, 72);
+  EXPECT_EQ(info.eye_width, 48);
+  EXPECT_EQ(info.width, 96);
+  EXPECT_EQ(info.height, 72);
+  EXPECT_EQ(info.display_width, 192);
+  EXPECT_EQ(info.display_height, 72);
+  EXPECT_STREQ(info.packing, "sbs-half");
+  EXPECT_EQ(info.eyes, 2);
+  EXPECT_EQ(info.anaglyph, 0);
+  EXPECT_EQ(info.eye_source[0], 0);
+  EXPECT_EQ(info.eye_source[1], 1);
+  EXPECT_GT(sr_pool_bytes(ctx), 13u * 2 * 128 * 72 * 3 / 2);  // at least the ring of W + 1 pairs
+  EXPECT_GT(sr_pool_bytes_for_source(ctx, 256, 144), sr_pool_bytes(ctx));
+  sr_close(&ctx);
+
+  // A linear mesh scales every vertex by the target over the source, exactly.
+  s = settings_for(128, 72, "linear");
+  ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+  Picture left(128, 72, 50, 7), right(128, 72, 60, 7);
+  ASSERT_EQ(sr_send_frame(ctx, &left.pic, &right.pic), SR_OK);
+  sr_picture out{};
+  ASSERT_EQ(sr_receive_frame(ctx, &out), SR_OK);
+  sr_mesh mesh{};
+  ASSERT_EQ(sr_frame_mesh(ctx, 1, &mesh), SR_OK);
+  EXPECT_EQ(sr_frame_mesh(ctx, 2, &mesh), SR_EINVAL);
+  ASSERT_EQ(sr_frame_mesh(ctx, 0, &mesh), SR_OK);
+  ASSERT_GT(mesh.cols, 0);
+  EXPECT_EQ(mesh.crop_width, 96);
+  EXPECT_EQ(mesh.crop_height, 72);
+  for (int i = 0; i < (mesh.cols + 1) * (mesh.rows + 1); ++i) {
+    EXPECT_FLOAT_EQ(mesh.output[i].x, mesh.source[i].x * 0.75f);
+    EXPECT_FLOAT_EQ(mesh.output[i].y, mesh.source[i].y);
+  }
+  EXPECT_FLOAT_EQ(mesh.source[mesh.cols].x, 128.0f);
+  sr_picture source{};
+  ASSERT_EQ(sr_source_picture(ctx, &source), SR_OK);
+  EXPECT_EQ(source.width, 128);
+  EXPECT_EQ(source.data[0][0], 50);  // output eye 0 shows the left eye
+  sr_close(&ctx);
+}
+
+TEST(CApi, ATargetChangeReachesTheOutputAtALaterFrame) {
+  sr_settings s = settings_for(128, 72, "linear");
+  sr_context* ctx = nullptr;
+  ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+  std::vector<int> widths;
+  for (int i = 0; i < 4; ++i) {
+    if (i == 2) {
+      ASSERT_EQ(sr_change_target(ctx, 64, 72), SR_OK) << sr_error_message(ctx);
+    }
+    Picture left(128, 72, 50, i), right(128, 72, 60, i);
+    ASSERT_EQ(sr_send_frame(ctx, &left.pic, &right.pic), SR_OK);
+    sr_picture out{};
+    while (sr_receive_frame(ctx, &out) == SR_OK) widths.push_back(out.width);
+  }
+  EXPECT_EQ(widths, (std::vector<int>{192, 192, 128, 128}));
+  sr_output_info info{};
+  sr_get_output_info(ctx, &info);
+  EXPECT_EQ(info.eye_display_width, 64);
+  sr_close(&ctx);
+}
+
+TEST(CApi, BadNewSettingsAreRefusedWithAMessage) {
+  sr_settings s = settings_for(128, 72, "floating");
+  s.threads = 3;
+  sr_context* ctx = nullptr;
+  EXPECT_EQ(sr_open(&s, &ctx), SR_EINVAL);
+  EXPECT_STREQ(sr_open_error(), "a negative setting, threads over 2, or protect_count without protect");
+  s.threads = 0;
+  s.protect_count = 1;
+  EXPECT_EQ(sr_open(&s, &ctx), SR_EINVAL);
+  s.protect_count = 0;
+  s.same_layout = "diagonal";
+  EXPECT_EQ(sr_open(&s, &ctx), SR_EINVAL);
+  EXPECT_STREQ(sr_open_error(), "unknown same_layout 'diagonal' (sbs, sbs-half, tab, tab-half, mono)");
+  s.same_layout = nullptr;
+  s.method = "squash";
+  EXPECT_EQ(sr_open(&s, &ctx), SR_EINVAL);
+  EXPECT_EQ(ctx, nullptr);
+}
+
 }  // namespace

@@ -9,7 +9,7 @@ add_executable(stereoretarget-sample sample/sample_main.cpp)
 target_link_libraries(stereoretarget-sample PRIVATE sr_sample)
 
 add_executable(stereoretarget stereoretarget_main.cpp)
-target_link_libraries(stereoretarget PRIVATE sr_runtime sr_alloc_hooks)
+target_link_libraries(stereoretarget PRIVATE sr_cli sr_alloc_hooks)
 
 # The embedding example, built in-tree against the shared library; a test
 # also builds it against the installed package (tests/test_install.cpp).

@@ -27,10 +27,10 @@ endfunction()
 
 sr_add_fuzzer(fuzz_options SOURCES fuzz_options.cpp LIBRARIES sr_runtime)
 sr_add_fuzzer(fuzz_layout SOURCES fuzz_layout.cpp LIBRARIES sr_io)
-sr_add_fuzzer(fuzz_pipeline SOURCES fuzz_pipeline.cpp LIBRARIES sr_runtime)
+sr_add_fuzzer(fuzz_pipeline SOURCES fuzz_pipeline.cpp LIBRARIES sr_cli)
 # The same pipeline target with the N-th allocation failing (alloc_fail.h).
 sr_add_fuzzer(fuzz_pipeline_allocfail SOURCES fuzz_pipeline.cpp alloc_fail.cpp
-              DEFINITIONS SR_FUZZ_ALLOC_FAIL=1 LIBRARIES sr_runtime)
+              DEFINITIONS SR_FUZZ_ALLOC_FAIL=1 LIBRARIES sr_cli)
 # The replaced allocator runs inside AddressSanitizer's own start-up, before
 # the sanitizer and coverage runtimes may be called: no instrumentation in it
 # (and -O2 so its atomics are inline, not calls).
