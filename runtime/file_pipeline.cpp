@@ -299,8 +299,12 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   };
   constexpr double kAllAudio = std::numeric_limits<double>::infinity();
   Image420 frame_view, original_view;
-  auto drain_output = [&]() -> Status {
-    for (;;) {
+  // Writes up to `limit` retargeted frames (all that are final by default).
+  // While input flows the loop takes one frame per frame it feeds: the
+  // retargeter's analysis thread then works on the new frame while this one
+  // renders, instead of idling through a burst of a window's frames.
+  auto drain_output = [&](int64_t limit = std::numeric_limits<int64_t>::max()) -> Status {
+    for (int64_t taken = 0; taken < limit; ++taken) {
       sr_picture picture{};
       Status s;
       {
@@ -355,6 +359,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       ++frames_out;
       progress.update(frames_out, platform::monotonic_seconds() - start, false);
     }
+    return Status::ok();
   };
 
   // The stream changed frame size (readers[0] reports it; two eye files are
@@ -415,7 +420,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     sr_picture left_picture{}, right_picture{};
     Status s = context.status(sr_input_pictures(ctx, &left_picture, &right_picture));
     if (s.is_again()) {
-      SR_RETURN_IF_ERROR(drain_output());
+      SR_RETURN_IF_ERROR(drain_output(1));
       continue;
     }
     SR_RETURN_IF_ERROR(s);
@@ -451,7 +456,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     }
     SR_RETURN_IF_ERROR(s);
     SR_RETURN_IF_ERROR(context.status(sr_commit_input(ctx, pts)));
-    SR_RETURN_IF_ERROR(drain_output());
+    SR_RETURN_IF_ERROR(drain_output(1));
   }
   return Status::ok();
   };

@@ -80,11 +80,30 @@ Status Retargeter::open(const RetargetSettings& settings) {
   last_source_ = nullptr;
   if (settings.threads < 1 || settings.threads > 2)
     return invalid_argument("the retargeter renders on 1 or 2 threads, not " + std::to_string(settings.threads));
+  // Eye 1's render on a thread of its own: each eye's pixels depend only on
+  // its source, mesh and Renderer (which may run on different threads), so
+  // the bits are the same at any thread count.
   if (settings.threads == 2 && !render_worker_) {
-    render_worker_ = std::make_unique<RenderWorker>();
-    SR_RETURN_IF_ERROR(render_worker_->start());
+    render_worker_ = std::make_unique<SequenceWorker>();
+    SR_RETURN_IF_ERROR(render_worker_->start([this](int64_t) {
+      render_job_.stats = RenderStats{};
+      render_job_.status = renderers_[1].render(*render_job_.source, settings_.source_eye.display,
+                                                *last_meshes_[1], out_eye_[1], &render_job_.stats);
+    }));
   } else if (settings.threads == 1) {
     render_worker_.reset();
+  }
+  // The analysis thread only idles between items, and open() is never
+  // called while it works (reset() below, and change_source() needs nothing
+  // held), so it may outlive a reopen; jobs_ is resized while it idles.
+  if (analysis_worker_) analysis_worker_->drain_and_restart();
+  analysis_seq_ = 0;
+  analysing_ = 0;
+  if (settings.threads == 2 && warp && !analysis_worker_) {
+    analysis_worker_ = std::make_unique<SequenceWorker>();
+    SR_RETURN_IF_ERROR(analysis_worker_->start([this](int64_t n) { analyse(jobs_[n % jobs_.size()]); }));
+  } else if (settings.threads == 1 || !warp) {
+    analysis_worker_.reset();
   }
 
   if (warp) {
@@ -107,6 +126,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // window and one more.
   ring_.clear();
   ring_.resize(warp ? settings.window + 1 : 2);
+  jobs_.assign(ring_.size(), AnalysisJob{});
   for (Slot& slot : ring_)
     for (int e = 0; e < settings.eyes; ++e) {
       slot.eye[e].allocate(settings.source_eye.stored.width, settings.source_eye.stored.height);
@@ -207,6 +227,11 @@ std::size_t Retargeter::pool_bytes_for_source(Size stored) const {
 }
 
 void Retargeter::reset() {
+  // The analysis thread finishes what it was given (bounded work); its
+  // results are dropped with the frames.
+  if (analysis_worker_) analysis_worker_->drain_and_restart();
+  analysis_seq_ = 0;
+  analysing_ = 0;
   ring_head_ = 0;
   ring_count_ = 0;
   ready_ = 0;
@@ -236,6 +261,7 @@ Status Retargeter::apply_pending_target() {
   if (is_warp_method(settings_.method)) {
     // What is held was solved for the old target: it ends as a window of its
     // own, like the last window of a scene; the new target starts the next.
+    SR_RETURN_IF_ERROR(take_analysed());
     if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
     settings_.target_eye_display = pending_target_;
     SR_RETURN_IF_ERROR(open_warp_stages());
@@ -286,33 +312,67 @@ Status Retargeter::commit_input(int64_t pts) {
     return Status::ok();
   }
 
-  const double t0 = platform::monotonic_seconds();
-  if (cuts_.push(slot.eye[0])) {
-    // Clarification 7: a cut ends the scene; what is held is its last window.
-    ++stats_.scene_cuts;
-    if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
-    analyzer_->begin_scene();
-    solver_->begin_scene();
+  // The analysis (scene cut, significance) runs on the analysis thread when
+  // there is one, else here; either way in commit order. Its results are
+  // taken in that order by take_analysed(), which solves the windows.
+  ++ring_count_;
+  AnalysisJob& job = jobs_[analysis_seq_ % jobs_.size()];
+  job.slot = &slot;
+  job.index = index;
+  ++analysis_seq_;
+  ++analysing_;
+  if (analysis_worker_) {
+    analysis_worker_->post();
+    return Status::ok();
   }
-  AnalysisFrameStats analysis;
-  SR_RETURN_IF_ERROR(analyzer_->analyze(slot.eye[0], settings_.eyes == 2 ? &slot.eye[1] : nullptr, index,
-                                        &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
-                                        &analysis));
-  stats_.regions_total += analysis.regions;
-  stats_.degenerate_frames_uniform += analysis.uniform ? 1 : 0;
-  stats_.degenerate_frames_filled += analysis.filled ? 1 : 0;
-  if (index == platform::fault_plan().nan_significance_frame) {
+  analyse(job);
+  return take_analysed();
+}
+
+// On the analysis thread (or inline): everything of a frame that depends on
+// the frames before it only, never on the solver.
+void Retargeter::analyse(AnalysisJob& job) {
+  const double t0 = platform::monotonic_seconds();
+  Slot& slot = *job.slot;
+  // Clarification 7: a cut ends the scene (take_analysed solves what is
+  // held as its last window); the analysis starts afresh from this frame.
+  job.cut = cuts_.push(slot.eye[0]);
+  if (job.cut) analyzer_->begin_scene();
+  job.stats = AnalysisFrameStats{};
+  job.status = analyzer_->analyze(slot.eye[0], settings_.eyes == 2 ? &slot.eye[1] : nullptr, job.index,
+                                  &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
+                                  &job.stats);
+  if (job.status.is_ok() && job.index == platform::fault_plan().nan_significance_frame) {
     // Injected fault (docs/FAULTS.md): the solver must notice and fall back.
     slot.significance[0].quad_significance[0] = std::numeric_limits<float>::quiet_NaN();
   }
-  if (!settings_.debug_dir.empty() && settings_.debug_every > 0 && index % settings_.debug_every == 0)
-    SR_RETURN_IF_ERROR(analyzer_->write_debug_images(settings_.debug_dir, index));
-  const double t1 = platform::monotonic_seconds();
-  stats_.analysis_seconds += t1 - t0;
+  if (job.status.is_ok() && !settings_.debug_dir.empty() && settings_.debug_every > 0 &&
+      job.index % settings_.debug_every == 0)
+    job.status = analyzer_->write_debug_images(settings_.debug_dir, job.index);
+  job.seconds = platform::monotonic_seconds() - t0;
+}
 
-  ++ring_count_;
-  ++unsolved_;
-  if (unsolved_ == settings_.window) SR_RETURN_IF_ERROR(solve_window(false));
+// On the caller's thread: takes the finished analyses in commit order (with
+// a worker, waits for every one posted) and solves each window once it is
+// complete: the same windows, in the same order, as without a worker.
+Status Retargeter::take_analysed() {
+  if (analysis_worker_ && analysing_ > 0) analysis_worker_->wait_for(analysis_seq_ - 1);
+  while (analysing_ > 0) {
+    AnalysisJob& job = jobs_[(analysis_seq_ - analysing_) % jobs_.size()];
+    --analysing_;
+    SR_RETURN_IF_ERROR(job.status);
+    stats_.analysis_seconds += job.seconds;
+    stats_.regions_total += job.stats.regions;
+    stats_.degenerate_frames_uniform += job.stats.uniform ? 1 : 0;
+    stats_.degenerate_frames_filled += job.stats.filled ? 1 : 0;
+    if (job.cut) {
+      ++stats_.scene_cuts;
+      if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
+      solver_->begin_scene();
+    }
+    ++unsolved_;
+    if (unsolved_ == settings_.window) SR_RETURN_IF_ERROR(solve_window(false));
+  }
   return Status::ok();
 }
 
@@ -367,12 +427,18 @@ Status Retargeter::solve_window(bool final_window) {
 
 Status Retargeter::flush() {
   if (flushing_) return Status::ok();
+  SR_RETURN_IF_ERROR(take_analysed());
   flushing_ = true;
   if (is_warp_method(settings_.method) && unsolved_ > 0) return solve_window(true);
   return Status::ok();
 }
 
 Status Retargeter::pull(const Image420** frame, int64_t* pts) {
+  // Nothing final: take what the analysis has done (waiting for it). So a
+  // pull returns a frame exactly when it would without an analysis thread,
+  // and the latency stays W - 1 commits; while frames are ready, the
+  // analysis of the next ones runs beside their render.
+  if (ready_ == 0 && analysing_ > 0) SR_RETURN_IF_ERROR(take_analysed());
   if (ready_ == 0) return flushing_ && ring_count_ == 0 ? Status::eof() : Status::again();
   Slot& slot = ring_[ring_head_];
   if (slot.generation != geometry_generation_) SR_RETURN_IF_ERROR(switch_output_geometry(slot.generation));
@@ -391,9 +457,10 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   const double t1 = platform::monotonic_seconds();
   // With a render thread, eye 1 renders there while eye 0 renders here.
   const bool parallel = render_worker_ && geometry_.eyes == 2;
-  if (parallel)
-    render_worker_->post(&renderers_[1], &slot.eye[geometry_.eye_source[1]], settings_.source_eye.display,
-                         last_meshes_[1], &out_eye_[1]);
+  if (parallel) {
+    render_job_.source = &slot.eye[geometry_.eye_source[1]];
+    render_worker_->post();
+  }
   Status rendered;
   for (int e = 0; e < (parallel ? 1 : geometry_.eyes) && rendered.is_ok(); ++e) {
     // No fill per frame: open() left the eyes black and pixels no mesh covers
@@ -406,10 +473,9 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   }
   if (parallel) {
     // Always waited for, even after an error here: the job uses our buffers.
-    RenderStats render_stats;
-    Status other = render_worker_->wait(&render_stats);
-    stats_.uncovered_pixels += render_stats.uncovered_pixels;
-    if (rendered.is_ok()) rendered = std::move(other);
+    render_worker_->wait_for(render_worker_->posted() - 1);
+    stats_.uncovered_pixels += render_job_.stats.uncovered_pixels;
+    if (rendered.is_ok()) rendered = std::move(render_job_.status);
   }
   SR_RETURN_IF_ERROR(rendered);
   if (geometry_.anaglyph) {

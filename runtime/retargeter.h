@@ -20,8 +20,9 @@
 // Memory: every buffer (the input ring of W + 1 frame pairs, their
 // significance and meshes, the output eyes and the packed output) is
 // allocated in open(); commit and pull never allocate (tests/test_alloc.cpp).
-// Thread safety: one thread at a time calls it (with threads = 2 it renders
-// eye 1 on a thread of its own, runtime/render_worker.h).
+// Thread safety: one thread at a time calls it. With threads = 2 it renders
+// eye 1 on a thread of its own and analyses the committed frames on another
+// (runtime/sequence_worker.h): the same bits.
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -36,7 +37,7 @@
 #include "runtime/methods.h"
 #include "runtime/options.h"
 #include "runtime/render.h"
-#include "runtime/render_worker.h"
+#include "runtime/sequence_worker.h"
 #include "runtime/scene_cut.h"
 #include "runtime/status.h"
 #include "solver/grid_significance.h"
@@ -188,6 +189,17 @@ class Retargeter {
   // emits all of them and ends the scene, else the first `stride` are
   // emitted and the solver slides.
   Status solve_window(bool final_window);
+  // A committed frame's analysis, in commit order (runtime/sequence_worker.h).
+  struct AnalysisJob {
+    Slot* slot = nullptr;
+    int64_t index = 0;  // input frame index
+    bool cut = false;   // a scene cut before this frame
+    Status status;
+    AnalysisFrameStats stats;
+    double seconds = 0;
+  };
+  void analyse(AnalysisJob& job);
+  Status take_analysed();
   GridSpec grid_spec() const;
   Status open_warp_stages();
   Status apply_pending_target();
@@ -218,7 +230,21 @@ class Retargeter {
   std::unique_ptr<WarpSolver> solver_;
   std::vector<const GridSignificance*> window_significance_;
   RetargetStats stats_;
-  std::unique_ptr<RenderWorker> render_worker_;  // threads == 2
+  // threads == 2: eye 1 renders on render_worker_, and the analysis of the
+  // committed frames runs on analysis_worker_ (warp methods).
+  std::vector<AnalysisJob> jobs_;  // one per ring slot, by analysis_seq_
+  int64_t analysis_seq_ = 0;       // frames committed since reset()
+  int analysing_ = 0;              // of those, not yet taken by take_analysed()
+  // Last, so destroyed first: their threads are joined while everything
+  // they use (jobs_, the ring, the analyzer, the renderers) still exists.
+  struct RenderJob {  // eye 1 of the frame being pulled, on render_worker_
+    const Image420* source = nullptr;
+    RenderStats stats;
+    Status status;
+  };
+  RenderJob render_job_;
+  std::unique_ptr<SequenceWorker> render_worker_;
+  std::unique_ptr<SequenceWorker> analysis_worker_;
 };
 
 }  // namespace sr
