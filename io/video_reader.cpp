@@ -67,9 +67,21 @@ struct VideoReader::Impl {
   bool report_size_changes = false;
   bool frame_held = false;  // `frame` holds a decoded frame of pending_size, not yet handed out
   Size pending_size;
+  // Layout changes (report_layout_changes): the layout in force, and the one
+  // a held frame's stereo3d side data says.
+  bool report_layout_changes = false;
+  StereoLayout layout = StereoLayout::kMono, pending_layout = StereoLayout::kMono;
+
+  // A change the caller asked to hear about, between the stream's state and
+  // the held frame.
+  bool reconfigure_pending() const {
+    return (report_size_changes && !(pending_size == info.size)) ||
+           (report_layout_changes && pending_layout != layout);
+  }
   int64_t frame_duration = 1;   // one frame in time_base
 
   ~Impl() { release(); }
+  Status next_frame();
 
   void release() {
     sws_freeContext(sws);
@@ -294,6 +306,18 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
   size_t stereo3d_size = 0;
   const uint8_t* stereo3d = av_stream_get_side_data(st, AV_PKT_DATA_STEREO3D, &stereo3d_size);
   info.signalled_layout = signalled_layout(st->metadata, m.fc->metadata, stereo3d, stereo3d_size, info.size);
+  if (!info.signalled_layout && !info.is_image) {
+    // Nothing in the container: an elementary stream (H.264 in TS or raw)
+    // may say it in its first frame's frame-packing SEI. Decode that frame
+    // now and hold it for the first read_video().
+    if (m.next_frame().is_ok()) {
+      m.frame_held = true;
+      m.pending_size =
+          m.frame->width > 0 && m.frame->height > 0 ? Size{m.frame->width, m.frame->height} : info.size;
+      if (const AVFrameSideData* sd = av_frame_get_side_data(m.frame, AV_FRAME_DATA_STEREO3D))
+        info.signalled_layout = layout_from_stereo3d(sd->data, sd->size, info.size);
+    }
+  }
   return Status::ok();
 }
 
@@ -305,13 +329,36 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
                             std::to_string(out.height()) + ", the stream " + std::to_string(m.info.size.width) +
                             "x" + std::to_string(m.info.size.height));
   if (m.frame_held) {
-    if (m.report_size_changes && !(m.pending_size == m.info.size)) return Status(StatusCode::kReconfigure, "frame size changed");
+    if (m.reconfigure_pending()) return Status(StatusCode::kReconfigure, "frame size or stereo layout changed");
     m.frame_held = false;
     Status s = m.convert(out);
     if (s.is_ok()) m.stamp(pts);
     av_frame_unref(m.frame);
     return s;
   }
+  const Status next = m.next_frame();
+  if (!next.is_ok()) return next;
+  m.pending_size = m.frame->width > 0 && m.frame->height > 0 ? Size{m.frame->width, m.frame->height} : m.info.size;
+  // Stereo3d side data on a frame (an H.264 frame-packing SEI, sent with
+  // keyframes) says the layout from this frame on; frames without it keep
+  // the layout in force.
+  m.pending_layout = m.layout;
+  if (const AVFrameSideData* sd = av_frame_get_side_data(m.frame, AV_FRAME_DATA_STEREO3D))
+    m.pending_layout = layout_from_stereo3d(sd->data, sd->size, m.pending_size).value_or(m.layout);
+  if (m.reconfigure_pending()) {
+    m.frame_held = true;
+    return Status(StatusCode::kReconfigure, "frame size or stereo layout changed");
+  }
+  Status s = m.convert(out);
+  if (s.is_ok()) m.stamp(pts);
+  av_frame_unref(m.frame);
+  return s;
+}
+
+// Decodes until m.frame holds the next frame (counted in frames_decoded):
+// ok, kEof after the last, or the error that nothing decoded.
+Status VideoReader::Impl::next_frame() {
+  Impl& m = *this;
   int flush_errors = 0;
   for (;;) {
     if (m.video_done) {
@@ -323,16 +370,7 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
     int ret = avcodec_receive_frame(m.dec, m.frame);
     if (ret >= 0) {
       ++m.frames_decoded;
-      if (m.report_size_changes && m.frame->width > 0 && m.frame->height > 0 &&
-          (m.frame->width != m.info.size.width || m.frame->height != m.info.size.height)) {
-        m.frame_held = true;
-        m.pending_size = {m.frame->width, m.frame->height};
-        return Status(StatusCode::kReconfigure, "frame size changed");
-      }
-      Status s = m.convert(out);
-      if (s.is_ok()) m.stamp(pts);
-      av_frame_unref(m.frame);
-      return s;
+      return Status::ok();
     }
     if (ret == AVERROR_EOF) {
       m.video_done = true;
@@ -430,6 +468,13 @@ void VideoReader::accept_new_size() {
   if (m.frame_held) m.info.size = m.pending_size;
 }
 void VideoReader::fit_new_size() { impl_->report_size_changes = false; }
+void VideoReader::report_layout_changes(StereoLayout current) {
+  impl_->report_layout_changes = true;
+  impl_->layout = impl_->pending_layout = current;
+}
+StereoLayout VideoReader::pending_layout() const { return impl_->pending_layout; }
+void VideoReader::accept_new_layout() { impl_->layout = impl_->pending_layout; }
+void VideoReader::keep_layout() { impl_->report_layout_changes = false; }
 
 int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }

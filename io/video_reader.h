@@ -10,6 +10,7 @@
 #include <string>
 
 #include "io/media_types.h"
+#include "io/stereo_layout.h"
 #include "runtime/image.h"
 #include "runtime/status.h"
 
@@ -50,6 +51,17 @@ class VideoReader {
   Size pending_size() const;
   void accept_new_size();
   void fit_new_size();
+  // Stereo layout changes mid-stream (stereo3d side data on a frame that
+  // says another layout than `current`, e.g. a broadcast that switches from
+  // side-by-side to top-bottom): with report_layout_changes(current),
+  // read_video() returns kReconfigure and holds that frame, as for a size
+  // change (both may change at once). The caller reopens, then calls
+  // accept_new_layout() (pending_layout() is in force from the held frame
+  // on) or, if its reopen failed, keep_layout() (no more layout reports).
+  void report_layout_changes(StereoLayout current);
+  StereoLayout pending_layout() const;
+  void accept_new_layout();
+  void keep_layout();
 
   // Audio stream copy: the codec parameters and time base of the first audio
   // stream (nullptr if none), and its packets in demux order.

@@ -166,10 +166,13 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   } else {
     warn("'" + cl.inputs[0] + "' does not say how its eyes are packed; treating it as mono (use --in-layout)");
   }
-  EyeGeometry source_eye;  // follows a mid-stream size change (reopen_for_new_size)
+  EyeGeometry source_eye;  // follows a mid-stream size or layout change (reopen_for_change)
   SR_RETURN_IF_ERROR(eye_geometry(layout, info.size, &source_eye));
-  // A single input reports a size change so that it can be reopened for.
+  // A single input reports a size change so that it can be reopened for,
+  // and a change of the layout its frames signal, unless --in-layout says it.
+  const bool follow_layout = !two_files && !cl.in_layout;
   if (!two_files) readers[0].report_size_changes(true);
+  if (follow_layout) readers[0].report_layout_changes(layout);
   const Size first_input_size = info.size;
 
   // --- target and method
@@ -362,22 +365,29 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     return Status::ok();
   };
 
-  // The stream changed frame size (readers[0] reports it; two eye files are
-  // fitted instead). What was held goes out under the old size; then the
-  // retargeter and the decode ring are reopened for the new one, and the
-  // output keeps its size and target. When the reopen cannot be done (the
-  // new size is not a valid frame of the layout, the pools would exceed
-  // --max-memory, --export-warp describes one source size), the old state
-  // stays and this and every later frame is fitted into the old size.
-  int64_t reopened = 0;
-  std::string refused_why;
-  auto reopen_for_new_size = [&]() -> Status {
-    const Size new_size = readers[0].pending_size();
+  // The stream changed frame size or stereo layout (readers[0] reports it;
+  // two eye files are fitted instead). What was held goes out under the old
+  // source; then the retargeter and the decode ring are reopened for the new
+  // one, and the output keeps its size and target. When the reopen cannot be
+  // done (the new size is not a valid frame of the layout, the pools would
+  // exceed --max-memory, --export-warp describes one source size, a change
+  // between mono and stereo), the old state stays: this and every later
+  // frame is fitted into the old size and unpacked in the old layout.
+  int64_t reopened = 0, layout_changes = 0;
+  std::string refused_why, layout_refused;
+  auto reopen_for_change = [&]() -> Status {
+    const Size old_size = readers[0].info().size, new_size = readers[0].pending_size();
+    const StereoLayout new_layout = follow_layout ? readers[0].pending_layout() : layout;
+    const bool size_changed = !(new_size == old_size), layout_changed = new_layout != layout;
     SR_RETURN_IF_ERROR(context.status(sr_flush(ctx)));
     SR_RETURN_IF_ERROR(drain_output());
     EyeGeometry eye;
-    Status s = exporter.is_open() ? unsupported("--export-warp describes one source size")
-                                  : eye_geometry(layout, new_size, &eye);
+    Status s = eye_geometry(new_layout, new_size, &eye);
+    const bool same_eye = s.is_ok() && eye.stored == source_eye.stored && eye.display == source_eye.display;
+    if (s.is_ok() && exporter.is_open() && !same_eye) s = unsupported("--export-warp describes one source size");
+    if (s.is_ok() && (new_layout == StereoLayout::kMono) != (layout == StereoLayout::kMono))
+      s = unsupported(std::string("a change between mono and stereo (") + stereo_layout_name(layout) + " to " +
+                      stereo_layout_name(new_layout) + ")");
     if (s.is_ok() && cl.max_memory_mib > 0) {
       const double mib =
           static_cast<double>(decode.pool_bytes_for(new_size) +
@@ -390,17 +400,31 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         s = Status(StatusCode::kNoMemory, text);
       }
     }
-    if (s.is_ok())
+    if (s.is_ok() && !same_eye)
       s = context.status(
           sr_change_source(ctx, eye.stored.width, eye.stored.height, eye.display.width, eye.display.height));
     if (s.is_ok()) {
-      readers[0].accept_new_size();
+      if (size_changed) {
+        readers[0].accept_new_size();
+        ++reopened;
+      }
+      if (layout_changed) {
+        readers[0].accept_new_layout();
+        layout = new_layout;
+        ++layout_changes;
+      }
       source_eye = eye;
-      ++reopened;
     } else {
-      readers[0].fit_new_size();
-      sr_reset(ctx);  // flushed: take input again, under the old size
-      if (refused_why.empty()) refused_why = s.message();
+      if (size_changed) {
+        readers[0].fit_new_size();
+        if (refused_why.empty()) refused_why = s.message();
+      }
+      if (layout_changed) {
+        readers[0].keep_layout();
+        layout_refused = std::string("the stereo layout changed mid-stream to ") + stereo_layout_name(new_layout) +
+                         "; kept " + stereo_layout_name(layout) + " (no reopen: " + s.message() + ")";
+      }
+      sr_reset(ctx);  // flushed: take input again, under the old source
     }
     return decode.resume();
   };
@@ -446,7 +470,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     }
     clock.decode += platform::monotonic_seconds() - t0;
     if (s.code() == StatusCode::kReconfigure) {
-      SR_RETURN_IF_ERROR(reopen_for_new_size());
+      SR_RETURN_IF_ERROR(reopen_for_change());
       continue;
     }
     if (s.is_again()) continue;  // a stop request while waiting for the decoder
@@ -519,6 +543,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     warn(std::to_string(decode_errors) + " packets or frames failed to decode and were skipped (timestamps kept)");
   if (reopened > 0)
     warn("the frame size changed " + std::to_string(reopened) + " time(s) mid-stream; reopened for each");
+  if (layout_changes > 0)
+    warn("the stereo layout changed " + std::to_string(layout_changes) + " time(s) mid-stream (to " +
+         stereo_layout_name(layout) + " last); reopened for each");
+  if (!layout_refused.empty()) warn(layout_refused);
   if (refitted_frames > 0)
     warn(std::to_string(refitted_frames) + " frames changed size mid-stream and were fitted into " +
          size_text(info.size) +
@@ -554,6 +582,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                       {"decode_errors", decode_errors},
                       {"refitted_frames", refitted_frames},
                       {"reopened", reopened},
+                      {"layout_changes", layout_changes},
                       {"restamped_audio", readers[0].restamped_audio()},
                       {"frame_rate", {info.frame_rate.num, info.frame_rate.den}}};
     stats["output"] = {{"size", {geometry.packed.width, geometry.packed.height}},

@@ -217,6 +217,61 @@ TEST(Faults, WindowsThatDoNotConvergeFallBackToLinear) {
 // shape (no bars), and --threads 1 and 2 give the same bits. When the reopen
 // is refused (the new pools would exceed --max-memory) the old state stays
 // and the new frames are fitted into the old size, with bars.
+// A broadcast that switches its frame packing mid-stream (here sbs-half to
+// tab-half at the same 640x360 frame, told by H.264 frame-packing SEI, as
+// libav's stereo3d frame side data): the frames after the switch are
+// unpacked in the new layout, so every frame comes out exactly as from the
+// clip of its own layout alone (the linear method retargets frame by
+// frame). Before, the tab-half frames were split as side-by-side halves.
+TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
+  const std::string dir = test::scratch_dir();
+  test::make_sample(dir, "--size 640x360 --frames 12 --layout sbs-half --objects 2 --seed 3", "a.mkv");
+  test::make_sample(dir, "--size 640x360 --frames 12 --layout tab-half --objects 2 --seed 4", "b.mkv");
+  // frame-packing 3: side by side, 4: top and bottom (x264 sends the SEI
+  // with each keyframe; -bf 0: no reordering across the join).
+  const auto made = run("cd " + dir +
+                        " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=3 a.h264"
+                        " && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=4 b.h264"
+                        " && cat a.h264 b.h264 > ab.h264");
+  ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
+  // The hash column of every output eye line of a --record file.
+  auto hashes_of = [&](const std::string& clip, const std::string& extra, std::string* err) {
+    const std::string rec = dir + "/" + clip + ".txt";
+    // --out-layout sbs: one packing for all (by default the output keeps
+    // the packing of the first layout).
+    const auto r = retarget("", "-i " + dir + "/" + clip + " --aspect 4:3 --method linear --out-layout sbs -o " +
+                                    dir + "/" + clip +
+                                    ".mkv --record " + rec + " --stats-json " + dir + "/" + clip + ".json" + extra);
+    EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
+    if (err) *err = r.stderr_text;
+    std::vector<std::string> out;
+    std::istringstream lines(test::read_file(rec));
+    for (std::string line; std::getline(lines, line);)
+      if (!line.empty() && line[0] != '#') out.push_back(line.substr(line.rfind(',') + 2));
+    return out;
+  };
+  std::string err;
+  const std::vector<std::string> a = hashes_of("a.h264", "", nullptr), b = hashes_of("b.h264", "", nullptr);
+  const std::vector<std::string> ab = hashes_of("ab.h264", "", &err);
+  ASSERT_EQ(a.size(), 24u);
+  ASSERT_EQ(b.size(), 24u);
+  ASSERT_EQ(ab.size(), 48u);
+  EXPECT_TRUE(std::equal(a.begin(), a.end(), ab.begin()));
+  EXPECT_TRUE(std::equal(b.begin(), b.end(), ab.begin() + 24));
+  EXPECT_EQ(err, "stereoretarget: warning: the stereo layout changed 1 time(s) mid-stream (to tab-half last); "
+                 "reopened for each\n");
+  const json stats = read_json(dir + "/ab.h264.json");
+  EXPECT_EQ(stats["input"]["layout_changes"], 1);
+  EXPECT_EQ(stats["input"]["reopened"], 0);
+  EXPECT_EQ(stats["output"]["eye_size"], json::array({480, 360}));
+  // --in-layout says the layout: the side data is not followed.
+  const std::vector<std::string> forced = hashes_of("ab.h264", " --in-layout sbs-half", &err);
+  ASSERT_EQ(forced.size(), 48u);
+  EXPECT_TRUE(std::equal(a.begin(), a.end(), forced.begin()));
+  EXPECT_FALSE(std::equal(b.begin(), b.end(), forced.begin() + 24));
+  EXPECT_EQ(err, "");
+}
+
 TEST(Faults, FrameSizeChangeReopensTheStages) {
   const std::string dir = test::scratch_dir();
   const auto made = run("cd " + dir +
