@@ -166,6 +166,35 @@ TEST(AnalysisKernels, DisparityMatcherMatchesReference) {
   }
 }
 
+// The row-by-row matcher (all candidates per row) against the plain one
+// where the candidates outnumber the rows or reach past the row (range >=
+// width), with saturated and equal costs (flat and constant planes), and
+// the same matcher reused for another pair.
+TEST(AnalysisKernels, DisparityMatcherMatchesReferenceManyCandidates) {
+  std::mt19937 rng(21);
+  std::uniform_int_distribution<int> u8(0, 255), coin(0, 3);
+  const int cases[][4] = {{5, 8, 7, 2}, {64, 3, 9, 1}, {16, 16, 15, 3}, {160, 90, 12, 3}, {3, 1, 4, 1}};
+  for (const auto& c : cases) {
+    const int w = c[0], h = c[1];
+    DisparityMatcher m;
+    m.open(w, h, c[2], c[3]);
+    for (int kind = 0; kind < 3; ++kind) {  // random, flat with spots, constant
+      Plane8 l, r;
+      l.allocate(w, h), r.allocate(w, h);
+      for (std::size_t i = 0; i < l.px.size(); ++i) {
+        l.px[i] = static_cast<uint8_t>(kind == 0 ? u8(rng) : kind == 1 ? (coin(rng) == 0 ? 255 : 0) : 77);
+        r.px[i] = static_cast<uint8_t>(kind == 0 ? u8(rng) : kind == 1 ? (coin(rng) == 0 ? 255 : 0) : 77);
+      }
+      PlaneF da, ca, db, cb;
+      da.allocate(w, h), ca.allocate(w, h), db.allocate(w, h), cb.allocate(w, h);
+      m.run(l, r, &da, &ca);
+      m.run_reference(l, r, &db, &cb);
+      EXPECT_EQ(std::memcmp(da.px.data(), db.px.data(), sizeof(float) * da.px.size()), 0) << w << "x" << h << " " << kind;
+      EXPECT_EQ(std::memcmp(ca.px.data(), cb.px.data(), sizeof(float) * ca.px.size()), 0) << w << "x" << h << " " << kind;
+    }
+  }
+}
+
 TEST(AnalysisKernels, BoxMeanMatchesReference) {
   std::mt19937 rng(7);
   std::uniform_real_distribution<float> v(-1.0f, 1.0f);

@@ -40,13 +40,31 @@ namespace {
 #define SR_KERNEL_CLONES __attribute__((target_clones("avx2", "default")))
 #endif
 
+// Asks for the w bytes at p (a source row of the next box), one cache line
+// at a time.
+inline void prefetch_row(const uint8_t* p, int w) {
+  for (int x = 0; x < w; x += 64) __builtin_prefetch(p + x);
+}
+
 // acc = the sum of `rows` source rows, `step` rows apart, from `first`.
-SR_KERNEL_CLONES void sum_rows(const uint8_t* first, std::ptrdiff_t step, int rows, int w, uint16_t* __restrict acc) {
+// next (not null): the first of next_rows rows, next_step apart, that the
+// next call reads; row k of them is asked for before row k here is summed.
+// The source is a full-resolution plane read once, far larger than the
+// caches, and the rows read are not adjacent (every stride-th row): the
+// hardware prefetcher stops at each row's end (and at each 4 kB page), so
+// each row would start with a full memory latency. Asking one box ahead
+// hides it. (Prefetches change no value.)
+SR_KERNEL_CLONES void sum_rows(const uint8_t* first, std::ptrdiff_t step, int rows, int w, const uint8_t* next,
+                               std::ptrdiff_t next_step, int next_rows, uint16_t* __restrict acc) {
+  if (next && next_rows > 0) prefetch_row(next, w);
   for (int x = 0; x < w; ++x) acc[x] = first[x];
   for (int k = 1; k < rows; ++k) {
+    if (next && k < next_rows) prefetch_row(next + k * next_step, w);
     const uint8_t* r = first + k * step;
     for (int x = 0; x < w; ++x) acc[x] = static_cast<uint16_t>(acc[x] + r[x]);
   }
+  if (next)
+    for (int k = rows; k < next_rows; ++k) prefetch_row(next + k * next_step, w);
 }
 
 // Boxes of K columns tiling the row from column 0, each rounded-divided as
@@ -102,7 +120,16 @@ void BoxDownscaler::run(const uint8_t* src, int src_stride, Plane8* dst) {
     const int stride = std::max(1, rows / 3);
     const uint8_t* r0 = src + static_cast<std::ptrdiff_t>(y0_[j]) * src_stride;
     const int used = (rows - 1) / stride + 1;  // rows y0, y0 + stride, ... below y1
-    sum_rows(r0, static_cast<std::ptrdiff_t>(stride) * src_stride, used, src_w_, acc);
+    const uint8_t* next = nullptr;
+    std::ptrdiff_t next_step = 0;
+    int next_used = 0;
+    if (j + 1 < dst_h_) {
+      const int nrows = y1_[j + 1] - y0_[j + 1], nstride = std::max(1, nrows / 3);
+      next = src + static_cast<std::ptrdiff_t>(y0_[j + 1]) * src_stride;
+      next_step = static_cast<std::ptrdiff_t>(nstride) * src_stride;
+      next_used = (nrows - 1) / nstride + 1;
+    }
+    sum_rows(r0, static_cast<std::ptrdiff_t>(stride) * src_stride, used, src_w_, next, next_step, next_used, acc);
     // (s + n/2) / n by a multiply: a 32-bit reciprocal for uniform boxes
     // (found once per number of rows), else ceil(2^40 / n) per column,
     // exact while (s + n/2) * n < 2^40 (the error of the reciprocal stays
@@ -483,6 +510,8 @@ void DisparityMatcher::open(int w, int h, int range, int radius) {
   range_ = range, radius_ = radius;
   diff_.allocate(w, h);
   vsum_.allocate(w, h);
+  vrows_.allocate(w, 2 * range + 1);
+  bd_row_.assign(w, 0);
   cost_.allocate(w, h), prev_cost_.allocate(w, h), best_.allocate(w, h);
   c_minus_.allocate(w, h), c_plus_.allocate(w, h), sum_.allocate(w, h);
   best_d_.allocate(w, h);
@@ -493,81 +522,124 @@ void DisparityMatcher::open(int w, int h, int range, int radius) {
 // plus the entering row minus the leaving one; the horizontal one is a
 // fixed 7-tap sum in the interior (the clamped, rescaled windows at the
 // ends as before); the winner update is branch-free so it vectorises.
+// Row by row, all candidates of a row at once: the running vertical sums
+// of every candidate (one row each, vrows_), the cost rows of this and the
+// previous candidate and the winner state of the row stay in L1. (Looping
+// over candidates outside, as run_reference does, streams seven
+// full-frame planes through the cache once per candidate.) Each pixel
+// still sees its candidates in increasing d with the same costs, so the
+// winner, its neighbours and the sums are the same.
+namespace {
+// |left(x) - right(x - d)| of one row (the right row clamped at its ends),
+// added to (add) or subtracted from v. (A function of its own, with
+// __restrict parameters, so it vectorises without alias checks.)
+SR_KERNEL_CLONES void accumulate_diff(const uint8_t* __restrict l, const uint8_t* __restrict rr, int w, int d, bool add,
+                                      uint32_t* __restrict v) {
+  const int xa = std::clamp(d, 0, w), xb = std::clamp(w + d, 0, w);
+  if (add) {
+    for (int x = 0; x < xa; ++x) v[x] += static_cast<uint32_t>(std::abs(l[x] - rr[0]));
+    for (int x = xa; x < xb; ++x) v[x] += static_cast<uint32_t>(std::abs(l[x] - rr[x - d]));
+    for (int x = xb; x < w; ++x) v[x] += static_cast<uint32_t>(std::abs(l[x] - rr[w - 1]));
+  } else {
+    for (int x = 0; x < xa; ++x) v[x] -= static_cast<uint32_t>(std::abs(l[x] - rr[0]));
+    for (int x = xa; x < xb; ++x) v[x] -= static_cast<uint32_t>(std::abs(l[x] - rr[x - d]));
+    for (int x = xb; x < w; ++x) v[x] -= static_cast<uint32_t>(std::abs(l[x] - rr[w - 1]));
+  }
+}
+
+// The window costs of one row from its vertical sums v (rows: the rows in
+// the vertical window): a fixed 7-tap sum in the interior, the clamped
+// windows rescaled to the full area at the ends, as run_reference.
+SR_KERNEL_CLONES void cost_row(const uint32_t* __restrict v, int w, int r, uint32_t rows, uint32_t* __restrict c) {
+  const uint32_t full = static_cast<uint32_t>(2 * r + 1);
+  auto edge = [&](int x) {
+    const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+    uint32_t run = 0;
+    for (int xx = x0; xx <= x1; ++xx) run += v[xx];
+    const uint32_t cols = static_cast<uint32_t>(x1 - x0 + 1);
+    c[x] = (rows == full && cols == full) ? run : run * (full * full) / (rows * cols);
+  };
+  const int lo = std::min(r, w), hi = std::max(lo, w - r);
+  for (int x = 0; x < lo; ++x) edge(x);
+  if (rows == full && r == 3) {
+    for (int x = lo; x < hi; ++x) c[x] = v[x - 3] + v[x - 2] + v[x - 1] + v[x] + v[x + 1] + v[x + 2] + v[x + 3];
+  } else {
+    for (int x = lo; x < hi; ++x) edge(x);
+  }
+  for (int x = hi; x < w; ++x) edge(x);
+}
+
+// The winner update of one row for candidate d (costs c; pc: the previous
+// candidate's): the branch-free form of run_reference's update. Every load
+// unconditional and the first candidate's "no previous cost" as an OR with
+// all ones (kInf), so the loop is selects only and vectorises (a function of
+// its own: __restrict is only honoured on parameters, and with seven arrays
+// the alias checks would exceed GCC's limit).
+SR_KERNEL_CLONES void winner_row(const uint32_t* __restrict c, const uint32_t* __restrict pc, int w, int32_t d,
+                                 bool first, uint32_t* __restrict sum, uint32_t* __restrict cm,
+                                 uint32_t* __restrict cp, uint32_t* __restrict best, int32_t* __restrict bd) {
+  constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
+  const uint32_t first_mask = first ? kInf : 0u;
+  const int32_t dm1 = d - 1;
+  for (int x = 0; x < w; ++x) {
+    const uint32_t ci = c[x], b = best[x], m = cm[x], p = cp[x], pv = pc[x] | first_mask;
+    const int32_t bx = bd[x];
+    sum[x] += ci;
+    const bool lt = ci < b;
+    cm[x] = lt ? pv : m;
+    cp[x] = lt ? kInf : (bx == dm1 ? ci : p);
+    best[x] = lt ? ci : b;
+    bd[x] = lt ? d : bx;
+  }
+}
+
+// The candidate loop of DisparityMatcher::run (integers only, so the AVX2
+// clone gives the same numbers as the baseline one; the baseline x86-64
+// has no 32-bit unsigned compare, min or absolute value in vectors).
+// vr: (2 range + 1) rows of w, the running vertical sums per candidate;
+// cur, prev, bd_row: a row each.
+SR_KERNEL_CLONES void match_rows(const Plane8& left, const Plane8& right, int range, int r, uint32_t* __restrict vr,
+                                 uint32_t* cur, uint32_t* prev, Plane<uint32_t>* best_p, Plane<uint32_t>* sum_p,
+                                 Plane<uint32_t>* cm_p, Plane<uint32_t>* cp_p, Plane<int16_t>* bd_p,
+                                 int32_t* __restrict bd_row) {
+  const int w = left.width, h = left.height;
+  constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
+  const int nd = 2 * range + 1;
+  for (int i = 0; i < nd * w; ++i) vr[i] = 0;
+  for (int k = 0; k < nd; ++k)
+    for (int yy = 0; yy < std::min(r, h); ++yy)  // rows [0, r): row y + r enters at y
+      accumulate_diff(left.row(yy), right.row(yy), w, k - range, true, vr + k * w);
+  for (int y = 0; y < h; ++y) {
+    const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+    const uint32_t rows = static_cast<uint32_t>(y1 - y0 + 1);
+    uint32_t* __restrict best = best_p->row(y);
+    uint32_t* __restrict sum = sum_p->row(y);
+    uint32_t* __restrict cm = cm_p->row(y);
+    uint32_t* __restrict cp = cp_p->row(y);
+    int32_t* __restrict bd = bd_row;  // 32-bit like the costs, so the update is one vector width
+    for (int x = 0; x < w; ++x) best[x] = kInf, sum[x] = 0, cp[x] = kInf, cm[x] = kInf, bd[x] = 0;
+    for (int k = 0; k < nd; ++k) {
+      const int d = k - range;
+      uint32_t* __restrict v = vr + k * w;  // rows [max(0, y - r), min(h - 1, y + r)] of candidate d
+      if (y + r < h) accumulate_diff(left.row(y + r), right.row(y + r), w, d, true, v);
+      if (y - r - 1 >= 0) accumulate_diff(left.row(y - r - 1), right.row(y - r - 1), w, d, false, v);
+      uint32_t* c = cur;
+      cost_row(v, w, r, rows, c);
+      winner_row(c, prev, w, d, k == 0, sum, cm, cp, best, bd);
+      std::swap(cur, prev);
+    }
+    int16_t* __restrict bd16 = bd_p->row(y);
+    for (int x = 0; x < w; ++x) bd16[x] = static_cast<int16_t>(bd[x]);
+  }
+}
+}  // namespace
+
 void DisparityMatcher::run(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence) {
   const int w = left.width, h = left.height, r = radius_;
   constexpr uint32_t kInf = std::numeric_limits<uint32_t>::max();
   const int count = w * h;
-  std::fill(best_.px.begin(), best_.px.end(), kInf);
-  std::fill(sum_.px.begin(), sum_.px.end(), 0u);
-  std::fill(c_plus_.px.begin(), c_plus_.px.end(), kInf);
-  std::fill(c_minus_.px.begin(), c_minus_.px.end(), kInf);
-  std::fill(best_d_.px.begin(), best_d_.px.end(), static_cast<int16_t>(0));
-  const uint32_t full = static_cast<uint32_t>(2 * r + 1);
-  uint32_t* __restrict v = vsum_.px.data();  // one row: the vertical sums of the current row
-  for (int d = -range_; d <= range_; ++d) {
-    for (int y = 0; y < h; ++y) {
-      const uint8_t* l = left.row(y);
-      const uint8_t* rr = right.row(y);
-      uint16_t* o = diff_.row(y);
-      const int xa = std::clamp(d, 0, w), xb = std::clamp(w + d, 0, w);
-      for (int x = 0; x < xa; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[0]));
-      for (int x = xa; x < xb; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[x - d]));
-      for (int x = xb; x < w; ++x) o[x] = static_cast<uint16_t>(std::abs(l[x] - rr[w - 1]));
-    }
-    for (int x = 0; x < w; ++x) v[x] = 0;
-    for (int yy = 0; yy < std::min(r, h); ++yy) {  // rows [0, r): row y + r enters at y
-      const uint16_t* s = diff_.row(yy);
-      for (int x = 0; x < w; ++x) v[x] += s[x];
-    }
-    uint32_t* __restrict cost = cost_.px.data();
-    for (int y = 0; y < h; ++y) {
-      // v: rows [max(0, y - r), min(h - 1, y + r)].
-      if (y + r < h) {
-        const uint16_t* s = diff_.row(y + r);
-        for (int x = 0; x < w; ++x) v[x] += s[x];
-      }
-      if (y - r - 1 >= 0) {
-        const uint16_t* s = diff_.row(y - r - 1);
-        for (int x = 0; x < w; ++x) v[x] -= s[x];
-      }
-      const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
-      const uint32_t rows = static_cast<uint32_t>(y1 - y0 + 1);
-      uint32_t* c = cost + y * w;
-      auto edge = [&](int x) {
-        const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
-        uint32_t run = 0;
-        for (int xx = x0; xx <= x1; ++xx) run += v[xx];
-        const uint32_t cols = static_cast<uint32_t>(x1 - x0 + 1);
-        c[x] = (rows == full && cols == full) ? run : run * (full * full) / (rows * cols);
-      };
-      const int lo = std::min(r, w), hi = std::max(lo, w - r);
-      for (int x = 0; x < lo; ++x) edge(x);
-      if (rows == full && r == 3) {
-        for (int x = lo; x < hi; ++x) c[x] = v[x - 3] + v[x - 2] + v[x - 1] + v[x] + v[x + 1] + v[x + 2] + v[x + 3];
-      } else {
-        for (int x = lo; x < hi; ++x) edge(x);
-      }
-      for (int x = hi; x < w; ++x) edge(x);
-    }
-    uint32_t* __restrict best = best_.px.data();
-    uint32_t* __restrict sum = sum_.px.data();
-    uint32_t* __restrict cm = c_minus_.px.data();
-    uint32_t* __restrict cp = c_plus_.px.data();
-    int16_t* __restrict bd = best_d_.px.data();
-    const uint32_t* __restrict prev = prev_cost_.px.data();
-    const bool first = d == -range_;
-    const int16_t dd = static_cast<int16_t>(d), dm1 = static_cast<int16_t>(d - 1);
-    for (int i = 0; i < count; ++i) {
-      const uint32_t ci = cost[i];
-      sum[i] += ci;
-      const bool lt = ci < best[i];
-      cm[i] = lt ? (first ? kInf : prev[i]) : cm[i];
-      cp[i] = lt ? kInf : (bd[i] == dm1 ? ci : cp[i]);
-      best[i] = lt ? ci : best[i];
-      bd[i] = lt ? dd : bd[i];
-    }
-    std::swap(cost_, prev_cost_);
-  }
+  match_rows(left, right, range_, r, vrows_.px.data(), cost_.px.data(), prev_cost_.px.data(), &best_, &sum_, &c_minus_,
+             &c_plus_, &best_d_, bd_row_.data());
   const double candidates = 2.0 * range_ + 1.0;
   const double floor = 4.0 * (2 * r + 1) * (2 * r + 1);
   for (int i = 0; i < count; ++i) {

@@ -121,7 +121,8 @@ class GlobalMotion {
 class DisparityMatcher {
  public:
   void open(int w, int h, int range, int radius);
-  // Fast: running window sums, branch-free winner update.
+  // Fast: running window sums, branch-free winner update, row by row over
+  // all candidates (the working set stays in L1).
   void run(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence);
   // Plain version of run(), the same bits (tests/test_analysis_kernels.cpp).
   void run_reference(const Plane8& left, const Plane8& right, PlaneF* disparity, PlaneF* confidence);
@@ -131,6 +132,8 @@ class DisparityMatcher {
   int range_ = 0, radius_ = 0;
   Plane<uint16_t> diff_;
   Plane<uint32_t> vsum_;
+  Plane<uint32_t> vrows_;  // run(): per candidate, the vertical window sums of the current row
+  std::vector<int32_t> bd_row_;  // run(): the winning d of the current row, 32-bit like the costs
   Plane<uint32_t> cost_, prev_cost_, best_, c_minus_, c_plus_, sum_;
   Plane<int16_t> best_d_;
 };

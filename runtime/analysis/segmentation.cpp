@@ -125,7 +125,7 @@ void VolumeSegmenter::open(const SegmenterSettings& settings) {
   const std::size_t edges = static_cast<std::size_t>(n_) * (s_.stereo ? 7 : 3);
   sorted_.assign(edges + kPrefetchAhead, 0);  // + a tail the prefetch may read: pairs of valid nodes (0 or stale edges)
   bucket_.assign(kWeightBins + 1, 0);
-  hist_.assign(7 * (kWeightBins + 1), 0);
+  hist_.assign(2 * 7 * (kWeightBins + 1), 0);  // build_edges: 7 histograms, even and odd copies
   cursor_.assign(5 * kWeightBins, 0);
   small_.assign(nodes, 0);
   small_edges_.assign(edges, 0), small_w_.assign(edges, 0);
@@ -291,11 +291,21 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
   const int32_t* ws = w_stereo_.data();
   const int32_t* wt = w_time_.data();
   const bool two = eyes_ == 2;
+  // Two copies of each histogram, for even and odd i, so a run of equal
+  // weights makes two chains of increments, not one; folded after (integer
+  // counts: the same totals).
+  constexpr int kOdd = 7 * kH;
   auto count = [&](const int32_t* v, int len, int32_t* hh) {
-    for (int i = 0; i < len; ++i) hh[v[i] + 1] += 1;  // bin 0: absent edges (-1)
+    int32_t* ho = hh + kOdd;
+    int i = 0;
+    for (; i + 2 <= len; i += 2) hh[v[i] + 1] += 1, ho[v[i + 1] + 1] += 1;  // bin 0: absent edges (-1)
+    for (; i < len; ++i) hh[v[i] + 1] += 1;
   };
   auto count2 = [&](const int32_t* v, const int32_t* u, int len, int32_t* hv, int32_t* hu) {
-    for (int i = 0; i < len; ++i) hv[v[i] + 1] += 1, hu[u[i] + 1] += 1;
+    int32_t *vo = hv + kOdd, *uo = hu + kOdd;
+    int i = 0;
+    for (; i + 2 <= len; i += 2) hv[v[i] + 1] += 1, hu[u[i] + 1] += 1, vo[v[i + 1] + 1] += 1, uo[u[i + 1] + 1] += 1;
+    for (; i < len; ++i) hv[v[i] + 1] += 1, hu[u[i] + 1] += 1;
   };
   count2(wr, wd, n, hist, hist + kH);
   if (two) count2(wr + n, wd + n, n, hist + 2 * kH, hist + 3 * kH);
@@ -306,6 +316,7 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
     count(wt, n, hist + 5 * kH);
   }
   if (have_prev_ && two) count(wt + n, n, hist + 6 * kH);
+  for (int k = 0; k < 7 * kH; ++k) hist[k] += hist[kOdd + k];
   // cur[k * kWeightBins + b]: where stream k's edges of weight b go;
   // bucket[b]: where weight b ends (the FH pass walks the buckets).
   int32_t* cur = cursor_.data();
@@ -425,10 +436,21 @@ void VolumeSegmenter::run(const Plane8* const left[kFeatures], const Plane8* con
   // Every node then points at its root (full compression: the sets and
   // roots are unchanged), so the lookups below and in the compact pass are
   // short.
-  for (int i = 0; i < nodes; ++i) {
+  // A node whose parent is the previous node's parent (neighbours in one
+  // component, the usual case) shares its root and flag: no walk. The
+  // roots never change, and every node ends pointing at its root either
+  // way, so only the path halving of the skipped walks differs.
+  for (int i = 0, last_p = -1, last_r = 0; i < nodes; ++i) {
+    const int p = parent_[i];
+    if (p == last_p) {
+      parent_[i] = last_r;
+      small[i] = small[i - 1];
+      continue;
+    }
     const int r = find(i);
     parent_[i] = r;
     small[i] = cur_size(r) < min_size;
+    last_p = p, last_r = r;
   }
   // The edges touching a small node, in generation order (the scatter
   // order of build_edges: right and down per pixel, stereo, temporal), read

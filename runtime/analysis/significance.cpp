@@ -578,15 +578,26 @@ void SignificanceAnalyzer::Impl::quad_objects(const Eye& e, int eye_index, GridS
   for (int r = 0; r < g.rows; ++r)
     for (int c = 0; c < g.cols; ++c) {
       int nt = 0, best = -1, best_count = 0, marked = 0, total = 0;
-      for (int y = qy0[r]; y < qy1[r]; ++y)
-        for (int x = qx0[c]; x < qx1[c]; ++x) {
-          const int i = y * aw + x;
-          const int l = lab[i];
-          if (quad_count[l]++ == 0) touched[nt++] = l;
+      // A run of one label at a time (a quad holds a few): its count rises
+      // by one per pixel, and the per-pixel rule "a count above the best
+      // takes the lead" is met during the run exactly when the count at its
+      // end is above the best before it (the counts only rise). The first
+      // appearances, and so the ties, keep the raster order.
+      for (int y = qy0[r]; y < qy1[r]; ++y) {
+        const int32_t* row = lab + y * aw;
+        for (int x = qx0[c]; x < qx1[c];) {
+          const int l = row[x];
+          int x1 = x + 1;
+          while (x1 < qx1[c] && row[x1] == l) ++x1;
+          if (quad_count[l] == 0) touched[nt++] = l;
+          quad_count[l] += x1 - x;
           if (quad_count[l] > best_count) best_count = quad_count[l], best = l;
-          marked += any_protect && protect_mask[i] ? 1 : 0;
-          ++total;
+          x = x1;
         }
+        if (any_protect)
+          for (int x = qx0[c]; x < qx1[c]; ++x) marked += protect_mask[y * aw + x] ? 1 : 0;
+        total += qx1[c] - qx0[c];
+      }
       for (int t = 0; t < nt; ++t) quad_count[touched[t]] = 0;
       const int q = r * g.cols + c;
       out->quad_object[q] = best >= 0 ? segmenter.id(best) : -1;
