@@ -299,8 +299,10 @@ TEST(Faults, FrameSizeChangeReopensTheStages) {
   std::string hashes[2];
   for (int threads : {1, 2}) {
     const std::string out = dir + "/out" + std::to_string(threads) + ".mkv";
+    const std::string record = dir + "/rec" + std::to_string(threads) + ".txt";
     const auto r = retarget("", "-i " + dir + "/ab.ts --in-layout sbs --aspect 4:3 --method floating --threads " +
-                                    std::to_string(threads) + " -o " + out + " --stats-json " + dir + "/s.json");
+                                    std::to_string(threads) + " -o " + out + " --stats-json " + dir +
+                                    "/s.json --record " + record);
     ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
     EXPECT_EQ(r.stderr_text, "stereoretarget: warning: the frame size changed 1 time(s) mid-stream; reopened for each\n");
     const json stats = read_json(dir + "/s.json");
@@ -317,7 +319,11 @@ TEST(Faults, FrameSizeChangeReopensTheStages) {
     EXPECT_EQ(sizes, "480,180\n");
     EXPECT_EQ(bar_rows(out, static_cast<int>(frames) - 1), std::string(180, '0'));
     EXPECT_GT(lit_left_pixels(out, frames - 1), 1000);  // of 1440: the picture reaches the left edge
-    hashes[threads - 1] = run("ffmpeg -v error -i " + out + " -f framemd5 - | grep -v '^#'").stdout_text;
+    // The retargeted frames' hashes (--record), not the encoded file's: the
+    // encoder runs on --threads threads too, and libx264 with 2 threads was
+    // seen to code the last frames of this clip a byte apart (its frame
+    // threads' rate control) from identical input frames.
+    hashes[threads - 1] = test::read_file(record);
   }
   EXPECT_FALSE(hashes[0].empty());
   EXPECT_EQ(hashes[0], hashes[1]);
