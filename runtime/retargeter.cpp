@@ -125,7 +125,9 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // Baselines hold one frame while the next is filled; the warps hold a
   // window and one more.
   ring_.clear();
-  ring_.resize(warp ? settings.window + 1 : 2);
+  // With an analysis thread, S more: it analyses the next stride of frames
+  // while the caller's thread solves and renders the last.
+  ring_.resize(warp ? settings.window + 1 + (settings.threads == 2 ? settings.stride : 0) : 2);
   jobs_.assign(ring_.size(), AnalysisJob{});
   for (Slot& slot : ring_)
     for (int e = 0; e < settings.eyes; ++e) {
@@ -261,7 +263,7 @@ Status Retargeter::apply_pending_target() {
   if (is_warp_method(settings_.method)) {
     // What is held was solved for the old target: it ends as a window of its
     // own, like the last window of a scene; the new target starts the next.
-    SR_RETURN_IF_ERROR(take_analysed());
+    SR_RETURN_IF_ERROR(take_analysed(Take::kAll));
     if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
     settings_.target_eye_display = pending_target_;
     SR_RETURN_IF_ERROR(open_warp_stages());
@@ -326,7 +328,7 @@ Status Retargeter::commit_input(int64_t pts) {
     return Status::ok();
   }
   analyse(job);
-  return take_analysed();
+  return take_analysed(Take::kAll);
 }
 
 // On the analysis thread (or inline): everything of a frame that depends on
@@ -352,13 +354,20 @@ void Retargeter::analyse(AnalysisJob& job) {
   job.seconds = platform::monotonic_seconds() - t0;
 }
 
-// On the caller's thread: takes the finished analyses in commit order (with
-// a worker, waits for every one posted) and solves each window once it is
-// complete: the same windows, in the same order, as without a worker.
-Status Retargeter::take_analysed() {
-  if (analysis_worker_ && analysing_ > 0) analysis_worker_->wait_for(analysis_seq_ - 1);
+// On the caller's thread: takes the analyses in commit order and solves
+// each window once it is complete: the same windows, in the same order, as
+// without a worker. kAll waits for every analysis posted; kUntilReady waits
+// only until a frame is final (later analyses go on beside the solve);
+// kFinished takes what the worker has finished and never waits.
+Status Retargeter::take_analysed(Take take) {
   while (analysing_ > 0) {
-    AnalysisJob& job = jobs_[(analysis_seq_ - analysing_) % jobs_.size()];
+    if (take == Take::kUntilReady && ready_ > 0) break;
+    const int64_t seq = analysis_seq_ - analysing_;
+    if (analysis_worker_ && analysis_worker_->done() <= seq) {
+      if (take == Take::kFinished) break;
+      analysis_worker_->wait_for(seq);
+    }
+    AnalysisJob& job = jobs_[seq % jobs_.size()];
     --analysing_;
     SR_RETURN_IF_ERROR(job.status);
     stats_.analysis_seconds += job.seconds;
@@ -427,18 +436,20 @@ Status Retargeter::solve_window(bool final_window) {
 
 Status Retargeter::flush() {
   if (flushing_) return Status::ok();
-  SR_RETURN_IF_ERROR(take_analysed());
+  SR_RETURN_IF_ERROR(take_analysed(Take::kAll));
   flushing_ = true;
   if (is_warp_method(settings_.method) && unsolved_ > 0) return solve_window(true);
   return Status::ok();
 }
 
 Status Retargeter::pull(const Image420** frame, int64_t* pts) {
-  // Nothing final: take what the analysis has done (waiting for it). So a
-  // pull returns a frame exactly when it would without an analysis thread,
-  // and the latency stays W - 1 commits; while frames are ready, the
-  // analysis of the next ones runs beside their render.
-  if (ready_ == 0 && analysing_ > 0) SR_RETURN_IF_ERROR(take_analysed());
+  // Nothing final: take what the analysis thread has finished. With room in
+  // the ring, do not wait for it: "feed me" keeps it busy, and the frames
+  // come out a little later. With the ring full, wait until a window is
+  // final (the analyses after it go on beside its solve and render).
+  if (ready_ == 0 && analysing_ > 0)
+    SR_RETURN_IF_ERROR(take_analysed(ring_count_ == static_cast<int>(ring_.size()) ? Take::kUntilReady
+                                                                                  : Take::kFinished));
   if (ready_ == 0) return flushing_ && ring_count_ == 0 ? Status::eof() : Status::again();
   Slot& slot = ring_[ring_head_];
   if (slot.generation != geometry_generation_) SR_RETURN_IF_ERROR(switch_output_geometry(slot.generation));

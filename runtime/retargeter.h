@@ -15,9 +15,11 @@
 // frames once W are held (ALGORITHM.md, clarification 7): the first S frames
 // of the window are then final and can be pulled, the solver slides by S.
 // A scene cut, or flush(), solves what is held as the scene's last window.
-// So a frame waits at most W - 1 commits: latency_frames().
+// So a frame waits at most W - 1 commits: latency_frames() (W + S with the
+// analysis thread of threads = 2, whose ring holds S more frames).
 //
-// Memory: every buffer (the input ring of W + 1 frame pairs, their
+// Memory: every buffer (the input ring of W + 1 frame pairs, + S with
+// threads = 2, their
 // significance and meshes, the output eyes and the packed output) is
 // allocated in open(); commit and pull never allocate (tests/test_alloc.cpp).
 // Thread safety: one thread at a time calls it. With threads = 2 it renders
@@ -127,7 +129,12 @@ class Retargeter {
   Status open(const RetargetSettings& settings);
   const OutputGeometry& output_geometry() const { return geometry_; }
   // Commits a frame may wait before pull() returns it.
-  int latency_frames() const { return is_warp_method(settings_.method) ? settings_.window - 1 : 0; }
+  // W - 1; with the analysis thread (threads = 2) W + S: the ring holds S
+  // more, and a frame may wait for them when the caller feeds before it pulls.
+  int latency_frames() const {
+    if (!is_warp_method(settings_.method)) return 0;
+    return settings_.threads == 2 ? settings_.window + settings_.stride : settings_.window - 1;
+  }
 
   // The next free input slot, sized at the source's stored eye size; the
   // caller writes the eyes there (right is nullptr for mono). kAgain when the
@@ -199,7 +206,8 @@ class Retargeter {
     double seconds = 0;
   };
   void analyse(AnalysisJob& job);
-  Status take_analysed();
+  enum class Take { kAll, kUntilReady, kFinished };
+  Status take_analysed(Take take);
   GridSpec grid_spec() const;
   Status open_warp_stages();
   Status apply_pending_target();

@@ -71,7 +71,7 @@ struct SignalCase {
 class SignalAtFrame : public ::testing::TestWithParam<SignalCase> {};
 
 // SIGINT / SIGTERM raised for real after output frame 40: the run stops
-// reading, drains the frames it holds (a warp holds up to W - 1 = 29),
+// reading, drains the frames it holds (a warp holds up to its latency),
 // writes the trailer, and says how many frames the file holds.
 TEST_P(SignalAtFrame, LeavesAValidFileOfWhatWasWritten) {
   const SignalCase c = GetParam();
@@ -89,7 +89,9 @@ TEST_P(SignalAtFrame, LeavesAValidFileOfWhatWasWritten) {
     EXPECT_EQ(frames, 41);  // nothing is held: exactly the frames out so far
   } else {
     EXPECT_GE(frames, 41);
-    EXPECT_LE(frames, 41 + 29);
+    // What it holds: up to the latency, W + S = 38 with the analysis thread
+    // of --threads 2 (W - 1 = 29 without).
+    EXPECT_LE(frames, 41 + 38);
   }
   expect_valid_truncated_file(out, frames);
 }
