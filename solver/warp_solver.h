@@ -39,8 +39,11 @@ struct WarpSolverSettings {
   // output pixels grows with the output size: the factor keeps the pixel
   // bound above 640 px (1920x1080 -> 1440x1080 stops at tolerance / 3.4;
   // with q alone, 0.068 px there after the levelled rows, docs/SOLVER.md).
-  // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md).
-  double tolerance = 3.5e-5;
+  // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md): 3.5e-5
+  // left 0.054 px on one fixture (seed 41, 126 frames, 5 objects) after the
+  // representative-edge step; 2.5e-5 gives it 0.031 / 0.041 px (640x360 /
+  // 1920x1080) for about 3 more warm iterations.
+  double tolerance = 2.5e-5;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
   bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
   bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
