@@ -46,6 +46,13 @@
 //   triangles of a cell as one run: the same integers summed in another
 //   order, so the same bits.
 //
+// * Whole rows (AVX-512 kernels, batches whose triangles all have by == 0
+//   and one top edge function: the baseline methods and the floating
+//   method's solutions): each output row's vertical sums once over the
+//   source columns, then every group of 16 samples from them (top_row,
+//   axis_row; the x weights per column once per batch when cx == 0 too).
+//   The separable runs remain for batches where this does not hold.
+//
 // * Dispatch: AVX-512 (F, VL, BW, DQ) or AVX2 when the CPU has it
 //   (function-level target attributes, so the rest of the project keeps
 //   the baseline ISA), else the portable path (the same batches, spans
@@ -835,6 +842,90 @@ SR_AVX512 inline __attribute__((always_inline)) void draw_separable16(const Plan
   }
 }
 
+// ---- Batches of horizontal rows (AVX-512): a whole output row at once. ----
+//
+// In a batch whose triangles all have by == 0, a box's top edge depends
+// only on the row: top(k) = ay + cy (k - ka) - half. When moreover every
+// triangle of the batch has the same top edge function (ay - cy ka - half
+// and cy equal, the same y filter), every covered sample of an output row
+// has the same box rows and y weights, whichever triangle covers it, and
+// the box sum factors as in draw_separable16: value = sum_k wx_k v[c + k],
+// v[c] = sum_l wy_l s[l][c]. So per output row v is computed once over
+// the source columns the batch reads (contiguous, 32 columns a vector;
+// vertical_sums), and each group of 16 samples is then one 64-byte load
+// of v, two vpermw and two vpmaddwd. The same integers in another order:
+// the same bits. Taps outside the plane in x read v at the clamped column
+// (v[clamp(c)] = sum_l wy_l s[l][clamp(c)], which is sample_box's clamp):
+// v is padded with kAxisPad copies of its edge values on each side. Such
+// batches: every mesh row of the baseline methods (linear, crop,
+// letterbox, nonlinear, widezoom) and of the floating method's solutions,
+// whose grid rows stay horizontal (every vertex of a row at one y).
+//
+// top_row (kTopRows): the x taps and weights per sample from the index
+// stream's table, as filter_row16 gets them. axis_row (kAxisRows): when
+// also cx == 0 everywhere (the baselines), a box's left edge depends only
+// on the column, left(i) = ax + bx (i - ia) - half, so the x taps, weights
+// and vpermw indices of every column are computed once per batch
+// (AxisCache) and read per row.
+//
+// In axis_row, which triangle covers a sample no longer matters for its
+// value, except where two triangles of different x maps both can reach a
+// column (a sample centre exactly on a cell's vertical edge, whose owner
+// the top-left rule decides; or any non-rectangular layout): such columns
+// are marked, and a sample there whose owner (its id, still written by
+// stage A) is not the triangle whose map the cache holds is recomputed
+// with its owner's map from v (from_v). A column "can be reached" by a
+// triangle when its test coordinate lies within the triangle's snapped x
+// extent, a superset of the samples it covers.
+constexpr int kAxisPad = 32;  // v's padding, columns each side
+
+struct AxisCache {
+  // Per output column (groups of 16; n16 groups): the x weights in pairs
+  // (x_pairs16's w01, w23), vpermw indices of taps 0, 1 relative to the
+  // group's window start ws (one per group), and the id of the triangle
+  // whose map they are, or kNoTriangle where no other map can reach the
+  // column (`check`). Built per batch: col_left, col_fx, col_owner.
+  int32_t* w01;
+  int32_t* w23;
+  int32_t* idx01;
+  int32_t* ws;
+  int32_t* col_left;
+  int32_t* col_fx;  // width | recip / 2 << 16
+  uint8_t* col_owner;
+  uint8_t* check;
+  int16_t* v[2];  // v ^ 0x8000 per source column c at v[p][kAxisPad + c], c in -kAxisPad .. width + kAxisPad - 1
+  // The batch's common top edge, top(k) = top_c + cy k, and y filter, and
+  // the source columns any reachable tap reads (clamped to the plane).
+  int64_t top_c, cy;
+  AxisFilter fy;
+  int c0, c1;
+};
+
+// Words of an AxisCache for an output plane of `out_width` samples and a
+// source plane of `src_width`.
+std::size_t axis_groups(int out_width) { return static_cast<std::size_t>(out_width + 15) / 16 + 1; }
+std::size_t axis_words(int out_width, int src_width) {
+  const std::size_t n = axis_groups(out_width) * 16;
+  const std::size_t v = (static_cast<std::size_t>(src_width) + 4 * kAxisPad + 1) / 2;  // int16 pairs
+  return 5 * n + axis_groups(out_width) + 2 * n / 4 + 2 * v;
+}
+
+void make_axis_cache(int32_t* w, int out_width, int src_width, AxisCache* a) {
+  const std::size_t n = axis_groups(out_width) * 16;
+  const std::size_t v = (static_cast<std::size_t>(src_width) + 4 * kAxisPad + 1) / 2;
+  a->w01 = w;
+  a->w23 = w + n;
+  a->idx01 = w + 2 * n;
+  a->col_left = w + 3 * n;
+  a->col_fx = w + 4 * n;
+  a->ws = w + 5 * n;
+  int32_t* bytes = a->ws + axis_groups(out_width);
+  a->col_owner = reinterpret_cast<uint8_t*>(bytes);
+  a->check = reinterpret_cast<uint8_t*>(bytes + n / 4);
+  a->v[0] = reinterpret_cast<int16_t*>(bytes + 2 * n / 4);
+  a->v[1] = reinterpret_cast<int16_t*>(bytes + 2 * n / 4 + v);
+}
+
 // Entry `t0 + slot` (slot 0..15) of row t of an IndexStream table, from
 // `t0` on: one load and a vpermd.
 SR_AVX512 inline __m512i near_entry(const int32_t* t0, int t, __m512i slot) {
@@ -968,6 +1059,12 @@ SR_AVX512 void filter_row16(const IndexStream& s, int x_begin, int x_end, const 
         const std::ptrdiff_t o2 = _mm_cvtsi128_si32(_mm512_extracti32x4_epi32(off, 2));
         const std::ptrdiff_t o3 = _mm_cvtsi128_si32(_mm512_extracti32x4_epi32(off, 3));
         for (int p = 0; p < NP; ++p) {
+          // The next output row's new source row (software prefetch, as in
+          // vertical_sums), addressed as an integer: it may be one past the
+          // plane, where a prefetch does not fault.
+          const std::uintptr_t next = reinterpret_cast<std::uintptr_t>(base[p]) + (NY + 1) * stride;
+          _mm_prefetch(reinterpret_cast<const char*>(next + o0), _MM_HINT_T0);
+          _mm_prefetch(reinterpret_cast<const char*>(next + o3 + 15), _MM_HINT_T0);
           __m512i acc_lo = zero, acc_hi = zero;
 #pragma GCC unroll 8
           for (int r = 0; r <= NY; ++r) {
@@ -1104,8 +1201,10 @@ class Batcher {
   // `ids`, the index streams (AVX-512 kernels), or neither for the
   // portable path.
   // `apron`: apron_bytes(source size) bytes for the AVX-512 kernels, or null.
-  Batcher(const Image420& source, Image420& out, const RowStream* streams, const IndexStream* ids, uint8_t* apron)
-      : out_(out), streams_(streams), ids_(ids) {
+  // `axis`: the AxisCache of each plane group for the AVX-512 kernels, or null.
+  Batcher(const Image420& source, Image420& out, const RowStream* streams, const IndexStream* ids, uint8_t* apron,
+          AxisCache* axis)
+      : out_(out), streams_(streams), ids_(ids), axis_(axis) {
     const Size out_stored{out.width(), out.height()};
     grids_[0] = plane_grid(out_stored, 0);
     grids_[1] = plane_grid(out_stored, 1);
@@ -1122,6 +1221,7 @@ class Batcher {
 
   void add(const Triangle& t) {
     id_of_[count_] = static_cast<uint8_t>(in_part_ * kEvexRows + part_);
+    index_of_id_[id_of_[count_]] = static_cast<uint8_t>(count_);
     ++in_part_;
     BatchEntry& b = entries_[count_++];
     b.t = t;
@@ -1178,8 +1278,13 @@ class Batcher {
         separable = separable || e.separable[group];
         all = all && e.separable[group];
       }
-      if (separable && all) draw16<true>(group);
-      else draw16<false>(group);
+      // Axis-aligned batches (AxisCache) a whole row at once; otherwise
+      // the separable runs.
+      const int rows = separable && all && axis_ ? axis_prepare(group) : kGeneral;
+      if (rows == kAxisRows) draw16<kAxisRows>(group);
+      else if (rows == kTopRows) draw16<kTopRows>(group);
+      else if (separable && all) draw16<kRuns>(group);
+      else draw16<kGeneral>(group);
     }
     else if (!streams_) draw_rows<stream_span>(group);  // the portable path never streams
     else draw8(group);
@@ -1193,6 +1298,11 @@ class Batcher {
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
 #endif
+  // draw16's modes: stage B (filter_row16) for every row, separable runs,
+  // whole rows (AxisCache: top_row, axis_row; a row they refuse goes to
+  // filter_row16).
+  enum : int { kGeneral, kRuns, kTopRows, kAxisRows };
+
   // The row walk of the AVX-512 kernels (IndexStream), with the span
   // walkers of the whole batch stepped together: SpanWalker's DDA (the same
   // integers) in 8 int64 lanes, one triangle a lane, in the drawing order.
@@ -1202,8 +1312,9 @@ class Batcher {
   // row). Per span the scalar loop then only writes the triangle's id into
   // the row's bytes; the table's box edges at column 0 are stepped by cx,
   // cy modulo 2^32 (exact, see IndexStream).
-  template <bool kSeparable>
+  template <int kMode>
   SR_AVX512 __attribute__((noinline)) void draw16(int group) {
+    constexpr bool kSeparable = kMode == kRuns;
     const PlaneGrid& g = grids_[group];
     const IndexStream& s = ids_[group];
     int32_t* const table = s.table;
@@ -1286,6 +1397,7 @@ class Batcher {
     SpanJob job;
     job.src = &planes_[group];
     job.nplanes = group == 0 ? 1 : 2;
+    int64_t covered = 0;  // (a local: covered_ would be stored every span)
     for (int k = k_begin; k <= k_end; ++k) {
       if (k > k_begin)
         for (int c = 0; c < kEvexBatch / 16; ++c) {
@@ -1346,7 +1458,7 @@ class Batcher {
         if (lo > hi && !special) continue;
         const int64_t hits = (lo <= hi ? hi - lo + 1 : 0) + (special ? 1 : 0);
         const BatchEntry& e = entries_[b];
-        if (group == 0) covered_ += e.t.sign * hits;
+        if (group == 0) covered += e.t.sign * hits;
         if (lane_taps_[b] != 0) {
           // (Both tap counts in one byte: 2..4 each, so max of the nibbles.)
           const int t = lane_taps_[b];
@@ -1416,15 +1528,352 @@ class Batcher {
       }
       if (kSeparable) flush_separable(group, job, s, run, pending);
       if (x_begin < x_end) {
+        if (kMode == kAxisRows &&
+            (group == 0 ? axis_row<1>(group, k, x_begin, x_end, job.dst) : axis_row<2>(group, k, x_begin, x_end, job.dst)))
+          continue;
+        if (kMode == kTopRows &&
+            (group == 0 ? top_row<1>(group, k, x_begin, x_end, job.dst) : top_row<2>(group, k, x_begin, x_end, job.dst)))
+          continue;
         const int nx = taps & 0xF, ny = taps >> 4;
         const RowFilter16 filter = group == 0 ? pick_row_filter16<1>(nx, ny) : pick_row_filter16<2>(nx, ny);
         filter(s, x_begin, x_end, job.src, job.dst);
       }
     }
+    covered_ += covered;
   }
 #if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic pop
 #endif
+
+// (The GCC 12 header false positive of filter_row16, see there.)
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+  // How the batch's rows may be drawn (AxisCache): kTopRows when every
+  // triangle is a vector one with by == 0 and the same top edge and y
+  // filter (each output row's box rows and y weights are shared), then
+  // kAxisRows when moreover cx == 0 everywhere and the column cache could
+  // be built (every group's taps within one 32-column window of padded v);
+  // else kGeneral. Sets the cache up.
+  SR_AVX512 __attribute__((noinline)) int axis_prepare(int group) {
+    AxisCache& a = axis_[group];
+    const PlaneGrid& g = grids_[group];
+    const int sw = planes_[group].width;
+    bool have = false, columns = true;
+    int64_t cmin = INT64_MAX, cmax = INT64_MIN;
+    for (int b = 0; b < count_; ++b) {
+      const BatchEntry& e = entries_[b];
+      const SampleBox& box = e.box[group];
+      if (box.i0 > box.i1) continue;
+      const PlaneMap& m = e.map[group];
+      if (!e.vector[group] || m.by != 0) return kGeneral;
+      columns = columns && m.cx == 0;
+      // The columns the triangle's taps can read: left is affine, so its
+      // extremes are at the box's corners.
+      for (int i : {box.i0, box.i1})
+        for (int k : {box.k0, box.k1}) {
+          const int64_t first = m.left(i, k) >> kCoordBits;
+          cmin = std::min(cmin, first);
+          cmax = std::max(cmax, first + m.fx.taps - 1);
+        }
+      const int64_t top_c = m.ay - m.cy * m.ka - m.fy.half;
+      if (!have) {
+        a.top_c = top_c;
+        a.cy = m.cy;
+        a.fy = m.fy;
+        have = true;
+      } else if (top_c != a.top_c || m.cy != a.cy || !same_filter(m.fy, a.fy)) {
+        return kGeneral;
+      }
+    }
+    if (!have) return kGeneral;
+    set_columns(a, cmin, cmax, sw);
+    if (!columns) return kTopRows;
+    const int width = g.width, n16 = (width + 15) / 16;
+    std::fill_n(a.col_owner, n16 * 16, kNoTriangle);
+    std::fill_n(a.check, n16 * 16, kNoTriangle);
+    cmin = INT64_MAX;
+    cmax = INT64_MIN;
+    const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m128i none = _mm_set1_epi8(static_cast<char>(kNoTriangle));
+    for (int b = 0; b < count_; ++b) {
+      const BatchEntry& e = entries_[b];
+      const SampleBox& box = e.box[group];
+      if (box.i0 > box.i1) continue;
+      const PlaneMap& m = e.map[group];
+      // The columns whose test coordinate (increasing with the column)
+      // lies within the triangle's snapped x extent: h0..h1.
+      int h0 = box.i0, h1 = box.i1;
+      while (h0 <= h1 && g.test_coordinate(h0, g.luma_width) < e.t.min_x) ++h0;
+      while (h1 >= h0 && g.test_coordinate(h1, g.luma_width) > e.t.max_x) --h1;
+      if (h0 > h1) continue;
+      // left is increasing in the column (bx >= 0, separable_candidate).
+      cmin = std::min(cmin, m.left(h0, m.ka) >> kCoordBits);
+      cmax = std::max(cmax, (m.left(h1, m.ka) >> kCoordBits) + m.fx.taps - 1);
+      const __m512i fx = _mm512_set1_epi32(pack16(m.fx.width, m.fx.recip / 2));
+      const __m128i id = _mm_set1_epi8(static_cast<char>(id_of_[b]));
+      // In int32 modulo 2^32: exact, the values fit (fits_int32).
+      const __m512i left0 = _mm512_add_epi32(_mm512_set1_epi32(static_cast<int32_t>(m.left(h0, m.ka))),
+                                             _mm512_mullo_epi32(lane, _mm512_set1_epi32(static_cast<int32_t>(m.bx))));
+      for (int i = h0; i <= h1; i += 16) {
+        const __mmask16 in = h1 - i >= 15 ? 0xFFFF : static_cast<__mmask16>((1u << (h1 - i + 1)) - 1);
+        const __m512i left = _mm512_add_epi32(left0, _mm512_set1_epi32(static_cast<int32_t>(static_cast<uint32_t>(m.bx) * static_cast<uint32_t>(i - h0))));
+        const __m128i owner = _mm_loadu_si128(reinterpret_cast<const __m128i*>(a.col_owner + i));
+        const __m128i check = _mm_loadu_si128(reinterpret_cast<const __m128i*>(a.check + i));
+        // Another map reaches the column (or did): the owner decides.
+        const __mmask16 other = _mm_cmpneq_epi8_mask(owner, none) &
+                                (_mm512_cmpneq_epi32_mask(left, _mm512_loadu_si512(a.col_left + i)) |
+                                 _mm512_cmpneq_epi32_mask(fx, _mm512_loadu_si512(a.col_fx + i)));
+        const __mmask16 marked = (other | _mm_cmpneq_epi8_mask(check, none)) & in;
+        _mm_mask_storeu_epi8(a.check + i, marked, id);
+        _mm_mask_storeu_epi8(a.col_owner + i, in, id);
+        _mm512_mask_storeu_epi32(a.col_left + i, in, left);
+        _mm512_mask_storeu_epi32(a.col_fx + i, in, fx);
+      }
+    }
+    if (cmin > cmax) return kTopRows;
+    // Columns no triangle reaches are never covered: give them a
+    // neighbour's map, so that their group's window stays tight.
+    int last = -1;
+    for (int i = 0; i < n16 * 16; ++i) {
+      if (i < width && a.col_owner[i] != kNoTriangle) {
+        if (last < 0)
+          for (int j = 0; j < i; ++j) {
+            a.col_left[j] = a.col_left[i];
+            a.col_fx[j] = a.col_fx[i];
+          }
+        last = i;
+      } else if (last >= 0) {
+        a.col_left[i] = a.col_left[last];
+        a.col_fx[i] = a.col_fx[last];
+      }
+    }
+    set_columns(a, cmin, cmax, sw);
+    for (int q = 0; q < n16; ++q) {
+      const __m512i left = _mm512_loadu_si512(a.col_left + 16 * q);
+      const __m512i fx = _mm512_loadu_si512(a.col_fx + 16 * q);
+      const __m512i wx = _mm512_and_si512(fx, _mm512_set1_epi32(0xFFFF));
+      const __m512i rx = _mm512_shuffle_epi8(fx, _mm512_broadcast_i32x4(high_halves()));
+      __m512i w01, w23;
+      x_pairs16(left, wx, rx, &w01, &w23);
+      const __m512i first = _mm512_srai_epi32(left, kCoordBits);
+      const int ws = _mm512_reduce_min_epi32(first);
+      const __m512i rel = _mm512_sub_epi32(first, _mm512_set1_epi32(ws));
+      // Taps 0..3 of every lane inside the window ws .. ws + 31, which lies
+      // in padded v (columns -kAxisPad .. sw + kAxisPad - 1).
+      if (_mm512_reduce_max_epi32(rel) > 28 || ws < -kAxisPad || ws > sw) return kTopRows;
+      _mm512_storeu_si512(a.w01 + 16 * q, w01);
+      _mm512_storeu_si512(a.w23 + 16 * q, w23);
+      _mm512_storeu_si512(a.idx01 + 16 * q, _mm512_add_epi32(_mm512_mullo_epi32(rel, _mm512_set1_epi32(0x10001)),
+                                                              _mm512_set1_epi32(0x10000)));
+      a.ws[q] = ws;
+    }
+    return kAxisRows;
+  }
+
+  // The source columns cmin..cmax (taps, not yet clamped) as the range of
+  // v computed per row: clamped to the plane (padding covers the rest).
+  static void set_columns(AxisCache& a, int64_t cmin, int64_t cmax, int sw) {
+    a.c0 = static_cast<int>(std::clamp<int64_t>(cmin, 0, sw - 1));
+    a.c1 = static_cast<int>(std::clamp<int64_t>(cmax, 0, sw - 1));
+  }
+
+  // The row's y taps (AxisCache's common top edge) as box row offsets and
+  // 16-bit weights, and v over the batch's columns and padding; false
+  // (nothing done) when a y weight is negative (v would not fit 16 bits).
+  template <int NP>
+  SR_AVX512 inline __attribute__((always_inline)) bool vertical_sums(int group, int k) {
+    const AxisCache& a = axis_[group];
+    const PlaneSource* src = &planes_[group];
+    AxisTaps ty;
+    axis_taps(a.top_c + a.cy * k, a.fy, &ty);
+    const int last_row = src[0].height - 1, sw = src[0].width;
+    const std::ptrdiff_t stride = src[0].stride;
+    std::ptrdiff_t row_off[kMaxTaps];
+    __m512i wy[kMaxTaps];
+    int rows = 0;
+    for (int l = 0; l < a.fy.taps; ++l) {
+      if (ty.weight[l] < 0) return false;
+      if (ty.weight[l] == 0) continue;
+      row_off[rows] = static_cast<std::ptrdiff_t>(std::clamp<int64_t>(ty.first + l, 0, last_row)) * stride;
+      wy[rows] = _mm512_set1_epi16(static_cast<int16_t>(ty.weight[l]));
+      ++rows;
+    }
+    // The source row after the box's last one: the next output row's new
+    // row (software prefetch; the load latency of each new source row was
+    // the largest cost of the vertical sums).
+    const std::ptrdiff_t next_off =
+        static_cast<std::ptrdiff_t>(std::clamp<int64_t>(ty.first + a.fy.taps, 0, last_row)) * stride;
+    const __m512i flip = _mm512_set1_epi16(static_cast<int16_t>(0x8000));
+    for (int p = 0; p < NP; ++p) {
+      int16_t* v = a.v[p] + kAxisPad;
+      const uint8_t* b = src[p].base;
+      int c = a.c0;
+      for (; c + 32 <= a.c1 + 1 || (c <= a.c1 && c + 32 <= sw); c += 32) {
+        _mm_prefetch(reinterpret_cast<const char*>(b + next_off + c), _MM_HINT_T0);
+        __m512i sum = _mm512_setzero_si512();
+        for (int r = 0; r < rows; ++r) {
+          const __m256i bytes = _mm256_loadu_si256(reinterpret_cast<const __m256i*>(b + row_off[r] + c));
+          sum = _mm512_add_epi16(sum, _mm512_mullo_epi16(_mm512_cvtepu8_epi16(bytes), wy[r]));
+        }
+        _mm512_storeu_si512(v + c, _mm512_xor_si512(sum, flip));
+      }
+      if (c <= a.c1) {  // the last columns of the plane: never past the row
+        const __mmask32 in = static_cast<__mmask32>((uint64_t{1} << (sw - c)) - 1);
+        __m512i sum = _mm512_setzero_si512();
+        for (int r = 0; r < rows; ++r) {
+          const __m256i bytes = _mm256_maskz_loadu_epi8(in, b + row_off[r] + c);
+          sum = _mm512_add_epi16(sum, _mm512_mullo_epi16(_mm512_cvtepu8_epi16(bytes), wy[r]));
+        }
+        _mm512_storeu_si512(v + c, _mm512_xor_si512(sum, flip));
+      }
+      // Taps before column 0 or past the last read it (sample_box's clamp).
+      if (a.c0 == 0) _mm512_storeu_si512(v - kAxisPad, _mm512_set1_epi16(v[0]));
+      if (a.c1 == sw - 1) _mm512_storeu_si512(v + sw, _mm512_set1_epi16(v[sw - 1]));
+    }
+    return true;
+  }
+
+  // Sample i from v (vertical_sums) with the x filter of box edge `left`:
+  // sample_box's integers (v[clamp(c)] is its clamped tap).
+  SR_AVX512 inline uint8_t from_v(const int16_t* v, int sw, int64_t left, const AxisFilter& fx) {
+    AxisTaps tx;
+    axis_taps(left, fx, &tx);
+    int64_t sum = 0;
+    for (int t = 0; t < fx.taps; ++t)
+      sum += int64_t{tx.weight[t]} * (static_cast<uint16_t>(v[std::clamp<int64_t>(tx.first + t, 0, sw - 1)]) ^ 0x8000);
+    return static_cast<uint8_t>(std::clamp<int64_t>((sum + (1 << 15)) >> 16, 0, 255));
+  }
+
+  // Output row k of a kTopRows batch, samples x_begin..x_end-1 whose ids
+  // are set; clears the ids. Per group of 16, each lane's box edge and x
+  // filter from the IndexStream table as in filter_row16, x weights by
+  // x_pairs16, then the taps of v as in axis_row; a group whose taps do
+  // not fit one window (rare: a large bx) takes them lane by lane
+  // (from_v). False (nothing done) as vertical_sums.
+  template <int NP>
+  SR_AVX512 __attribute__((noinline)) bool top_row(int group, int k, int x_begin, int x_end, uint8_t* const* dst) {
+    if (!vertical_sums<NP>(group, k)) return false;
+    const AxisCache& a = axis_[group];
+    const int sw = planes_[group].width;
+    const IndexStream& s = ids_[group];
+    const int32_t* const table = s.table;
+    const __m128i none = _mm_set1_epi8(static_cast<char>(kNoTriangle));
+    const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    const __m512i fifteen = _mm512_set1_epi32(15), window = _mm512_set1_epi32(28);
+    const __m512i bias = _mm512_set1_epi32((1 << 23) + (1 << 15));  // 2^15 * 256 back, and the rounding
+    const __m512i two = _mm512_set1_epi32(0x20002);
+    for (int x = x_begin & ~15; x < x_end; x += 16) {
+      const __m128i id8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s.ids + x));
+      const __mmask16 cov = _mm_cmpneq_epi8_mask(id8, none);
+      if (cov == 0) continue;
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(s.ids + x), none);  // ready for the next row
+      __m512i id = _mm512_cvtepu8_epi32(id8);
+      __m512i column = _mm512_add_epi32(_mm512_set1_epi32(x), lane);
+      if (cov != 0xFFFF) {  // as in filter_row16
+        const int first = __builtin_ctz(cov);
+        id = _mm512_mask_blend_epi32(cov, _mm512_permutexvar_epi32(_mm512_set1_epi32(first), id), id);
+        column = _mm512_mask_blend_epi32(cov, _mm512_set1_epi32(x + first), column);
+      }
+      __m512i left, fx;
+      const int id0 = std::max(_mm_cvtsi128_si32(_mm512_castsi512_si128(id)) - 1, 0);
+      const __m512i slot = _mm512_sub_epi32(id, _mm512_set1_epi32(id0));
+      if (_mm512_cmpgt_epu32_mask(slot, fifteen) == 0) {
+        const int32_t* t = table + id0;
+        left = _mm512_add_epi32(near_entry(t, kTabLeft, slot), _mm512_mullo_epi32(near_entry(t, kTabBx, slot), column));
+        fx = _mm512_mask_blend_epi16(0xAAAAAAAAu, near_entry(t, kTabWidths, slot),
+                                     _mm512_slli_epi32(near_entry(t, kTabRecips, slot), 16));
+      } else {
+        const __mmask16 upper = _mm512_test_epi32_mask(id, _mm512_set1_epi32(32));
+        left = _mm512_add_epi32(table_entry(table, kTabLeft, id, upper),
+                                _mm512_mullo_epi32(table_entry(table, kTabBx, id, upper), column));
+        fx = _mm512_mask_blend_epi16(0xAAAAAAAAu, table_entry(table, kTabWidths, id, upper),
+                                     _mm512_slli_epi32(table_entry(table, kTabRecips, id, upper), 16));
+      }
+      // fx: the x width | the x recip / 2 << 16, as AxisCache::col_fx.
+      const __m512i first = _mm512_srai_epi32(left, kCoordBits);
+      const int ws = _mm_cvtsi128_si32(_mm512_castsi512_si128(first));
+      const __m512i rel = _mm512_sub_epi32(first, _mm512_set1_epi32(ws));
+      if (_mm512_cmpgt_epu32_mask(rel, window) == 0 && ws >= -kAxisPad && ws <= sw) {
+        __m512i w01, w23;
+        x_pairs16(left, _mm512_and_si512(fx, _mm512_set1_epi32(0xFFFF)),
+                  _mm512_shuffle_epi8(fx, _mm512_broadcast_i32x4(high_halves())), &w01, &w23);
+        // Word 2j of lane j: rel, word 2j + 1: rel + 1 (rel <= 28: no carry).
+        const __m512i idx01 = _mm512_add_epi32(_mm512_or_si512(rel, _mm512_slli_epi32(rel, 16)), _mm512_set1_epi32(0x10000));
+        const __m512i idx23 = _mm512_add_epi32(idx01, two);
+        for (int p = 0; p < NP; ++p) {
+          const __m512i v = _mm512_loadu_si512(a.v[p] + kAxisPad + ws);
+          __m512i acc = _mm512_add_epi32(_mm512_madd_epi16(_mm512_permutexvar_epi16(idx01, v), w01), bias);
+          acc = _mm512_add_epi32(acc, _mm512_madd_epi16(_mm512_permutexvar_epi16(idx23, v), w23));
+          const __m512i value = _mm512_max_epi32(_mm512_srai_epi32(acc, 16), _mm512_setzero_si512());
+          if (cov == 0xFFFF) _mm_storeu_si128(reinterpret_cast<__m128i*>(dst[p] + x), narrow16(value));
+          else _mm_mask_storeu_epi8(dst[p] + x, cov, narrow16(value));
+        }
+      } else {
+        alignas(64) int32_t l[16], f[16];
+        _mm512_store_si512(l, left);
+        _mm512_store_si512(f, fx);
+        for (int j = 0; j < 16; ++j) {
+          if (((cov >> j) & 1) == 0) continue;
+          const uint32_t w = static_cast<uint32_t>(f[j]);
+          const AxisFilter filter = filter_of_width(static_cast<int32_t>(w & 0xFFFF), static_cast<int32_t>(2 * (w >> 16)));
+          for (int p = 0; p < NP; ++p) dst[p][x + j] = from_v(a.v[p] + kAxisPad, sw, l[j], filter);
+        }
+      }
+    }
+    return true;
+  }
+
+  // Output row k of an axis-aligned batch (axis_prepare), samples
+  // x_begin..x_end-1 whose ids are set; clears the ids. False (nothing
+  // done) when the row's y weights include a negative one (v would not fit
+  // 16 bits): filter_row16 then draws the row.
+  template <int NP>
+  SR_AVX512 __attribute__((noinline)) bool axis_row(int group, int k, int x_begin, int x_end, uint8_t* const* dst) {
+    if (!vertical_sums<NP>(group, k)) return false;
+    const AxisCache& a = axis_[group];
+    const int sw = planes_[group].width;
+    const IndexStream& s = ids_[group];
+    const __m128i none = _mm_set1_epi8(static_cast<char>(kNoTriangle));
+    const __m512i bias = _mm512_set1_epi32((1 << 23) + (1 << 15));  // 2^15 * 256 back, and the rounding
+    const __m512i two = _mm512_set1_epi32(0x20002);
+    for (int x = x_begin & ~15; x < x_end; x += 16) {
+      const __m128i id8 = _mm_loadu_si128(reinterpret_cast<const __m128i*>(s.ids + x));
+      const __mmask16 cov = _mm_cmpneq_epi8_mask(id8, none);
+      if (cov == 0) continue;
+      const int q = x / 16;
+      const __m512i idx01 = _mm512_loadu_si512(a.idx01 + x), idx23 = _mm512_add_epi32(idx01, two);
+      const __m512i w01 = _mm512_loadu_si512(a.w01 + x), w23 = _mm512_loadu_si512(a.w23 + x);
+      for (int p = 0; p < NP; ++p) {
+        const __m512i v = _mm512_loadu_si512(a.v[p] + kAxisPad + a.ws[q]);
+        __m512i acc = _mm512_add_epi32(_mm512_madd_epi16(_mm512_permutexvar_epi16(idx01, v), w01), bias);
+        acc = _mm512_add_epi32(acc, _mm512_madd_epi16(_mm512_permutexvar_epi16(idx23, v), w23));
+        const __m512i value = _mm512_max_epi32(_mm512_srai_epi32(acc, 16), _mm512_setzero_si512());
+        if (cov == 0xFFFF) _mm_storeu_si128(reinterpret_cast<__m128i*>(dst[p] + x), narrow16(value));
+        else _mm_mask_storeu_epi8(dst[p] + x, cov, narrow16(value));
+      }
+      // Samples whose owner's map is not the cached one (see AxisCache).
+      const __m128i check = _mm_loadu_si128(reinterpret_cast<const __m128i*>(a.check + x));
+      __mmask16 fix = cov & _mm_cmpneq_epi8_mask(check, none) & _mm_cmpneq_epi8_mask(check, id8);
+      while (fix != 0) {
+        const int lane = __builtin_ctz(fix);
+        fix &= fix - 1;
+        const int i = x + lane;
+        const PlaneMap& m = entries_[batch_index(s.ids[i])].map[group];
+        for (int p = 0; p < NP; ++p) dst[p][i] = from_v(a.v[p] + kAxisPad, sw, m.left(i, m.ka), m.fx);
+      }
+      _mm_storeu_si128(reinterpret_cast<__m128i*>(s.ids + x), none);  // ready for the next row
+    }
+    return true;
+  }
+
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+  // The batch index of the triangle of id `id` (the inverse of id_of_).
+  int batch_index(uint8_t id) const { return index_of_id_[id]; }
 
   // Draws the pending separable run (draw16), if any.
   SR_AVX512 inline __attribute__((always_inline)) void flush_separable(int group, const SpanJob& job,
@@ -1534,6 +1983,8 @@ class Batcher {
   BatchEntry entries_[kMaxBatch];
   SpanWalker walkers_[kMaxBatch];
   uint8_t id_of_[kMaxBatch];  // draw16's id of each triangle of the batch
+  uint8_t index_of_id_[256] = {};  // and the inverse
+  AxisCache* axis_;  // per plane group (AVX-512 kernels), or null
   int part_ = 0, in_part_ = 0;  // the batch's mesh row, its triangles so far
   // draw16's walker lanes (SpanWalker's state, one triangle a lane) and
   // per-triangle row data.
@@ -1565,10 +2016,17 @@ std::size_t index_words(int width) {
   return (id_bytes(width) + id_bytes((width + 1) / 2)) / 4 + kTabCount * kTabStride;
 }
 
-// The AVX2 row streams, or (AVX-512 kernels) the index streams and the
-// source's aprons.
+// The AxisCaches of the luma and chroma groups.
+std::size_t axis_cache_words(Size out, Size source) {
+  return axis_words(out.width, source.width) +
+         axis_words(Image420::plane_width(out.width, 1), Image420::plane_width(source.width, 1));
+}
+
+// The AVX2 row streams, or (AVX-512 kernels) the index streams, the
+// source's aprons and the AxisCaches.
 std::size_t scratch_words(Size out, Size source, bool evex) {
-  return evex ? index_words(out.width) + (apron_bytes(source) + 3) / 4 : stream_words(out.width);
+  return evex ? index_words(out.width) + (apron_bytes(source) + 3) / 4 + axis_cache_words(out, source)
+              : stream_words(out.width);
 }
 
 void make_index_streams(int32_t* words, int width, IndexStream* streams) {
@@ -1615,7 +2073,14 @@ void render(const Image420& source, Size source_display, const WarpMesh& mesh, I
 
   const Spaces sp = make_spaces(mesh, out_stored, Size{source.width(), source.height()}, source_display);
   uint8_t* apron = scratch && evex ? reinterpret_cast<uint8_t*>(scratch + index_words(out.width())) : nullptr;
-  Batcher batcher(source, out, scratch && !evex ? streams : nullptr, scratch && evex ? ids : nullptr, apron);
+  AxisCache axis[2];
+  if (scratch && evex) {
+    int32_t* w = scratch + index_words(out.width()) + (apron_bytes(Size{source.width(), source.height()}) + 3) / 4;
+    make_axis_cache(w, out.width(), source.width(), &axis[0]);
+    make_axis_cache(w + axis_words(out.width(), source.width()), out.plane_width(1), source.plane_width(1), &axis[1]);
+  }
+  Batcher batcher(source, out, scratch && !evex ? streams : nullptr, scratch && evex ? ids : nullptr, apron,
+                  scratch && evex ? axis : nullptr);
   // The reference's order (for_each_triangle), a batch per mesh row.
   Triangle t;
   for (int r = 0; r < mesh.rows; ++r) {

@@ -25,6 +25,14 @@ namespace {
 std::atomic<long> g_allocations{0};
 }  // namespace
 
+// GCC 12 reports the hook's free() of operator new's malloc() as a
+// mismatch wherever it inlines both into one function (a false positive,
+// see CMakeLists.txt); which functions it inlines them into changes with
+// the file's other code, so the warning is off for the whole file.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+#endif
+
 void* operator new(std::size_t n) {
   g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
@@ -282,6 +290,118 @@ TEST(RenderMeshFast, MatchesReferenceOnAxisAlignedAndNearlyAlignedMeshes) {
       const int v = folded.vertex_index(cols / 2, rows / 2);
       folded.output[v].x += static_cast<float>(1.7 * out.width / cols);
       expect_matches_reference(source, source_size, folded, out);
+    }
+  }
+}
+
+// Axis-aligned meshes (every vertex's x depends only on its column, y only
+// on its row, so cx == by == 0: the AVX-512 kernels' axis_row path) with
+// irregular columns and rows: cells of different x maps side by side (a
+// column two maps can reach, whose owner decides its value), cell edges on
+// sample centres (luma and chroma), mirrored meshes (cells drawn right to
+// left, so a tied column's owner is drawn first), uneven vertical shrinks
+// and a uniform one of 535/256 (a y weight of -1 on some rows, which go to
+// the general kernel), sources reaching past the picture (taps clamped),
+// odd sizes; the batches whose x scale is beyond the whole-row path's
+// limits take the other paths. fast == reference bit for bit.
+TEST(RenderMeshFast, MatchesReferenceOnIrregularAxisAlignedMeshes) {
+  std::mt19937 rng(131);
+  const Size sizes[][2] = {{{1920, 1080}, {1440, 1080}}, {{640, 360}, {480, 200}}, {{333, 301}, {241, 97}},
+                           {{97, 61}, {75, 49}}};
+  for (const auto& size : sizes) {
+    const Size source_size = size[0], out = size[1];
+    Image420 source;
+    source.allocate(source_size.width, source_size.height);
+    fill_random(source, rng);
+    for (int trial = 0; trial < 6; ++trial) {
+      SCOPED_TRACE(::testing::Message() << source_size.width << "x" << source_size.height << " -> " << out.width << "x"
+                                        << out.height << " trial " << trial);
+      const int cols = 8 + trial * 5, rows = 3 + trial * 3;
+      std::uniform_real_distribution<double> u(0, 1);
+      // Output columns: random widths, some edges put on a luma or chroma
+      // sample centre; source columns: random widths, reaching past the
+      // picture in some trials.
+      double ox[40], sx[40], oy[40], sy[40];
+      const auto positions = [&](double* v, int n, double from, double to, double spread) {
+        double w[40], total = 0;
+        for (int i = 0; i < n; ++i) total += w[i] = 1 + spread * u(rng);
+        v[0] = from;
+        for (int i = 0; i < n; ++i) v[i + 1] = v[i] + (to - from) * w[i] / total;
+        v[n] = to;
+      };
+      positions(ox, cols, 0, out.width, trial < 3 ? 0.5 : 1.0);
+      for (int c = 1; c < cols; ++c)
+        if (u(rng) < 0.4) ox[c] = std::floor(ox[c]) + (u(rng) < 0.5 ? 0.5 : 1.0);  // on a centre
+      const double past = trial % 2 ? 3.5 : 0;
+      positions(sx, cols, -past, source_size.width + past, trial < 3 ? 0.5 : 1.0);
+      positions(oy, rows, 0, out.height, 1.0);
+      positions(sy, rows, 0, source_size.height, 2.0);  // vertical shrinks of about 1 to 3
+      if (trial == 5) {
+        // A uniform vertical shrink of 535/256, whose box width is one
+        // that gives weight 0 = -1 when the box starts 1/256 before a row.
+        for (int r = 0; r <= rows; ++r) oy[r] = out.height * static_cast<double>(r) / rows;
+        for (int r = 0; r <= rows; ++r) sy[r] = std::min(oy[r] * 535.0 / 256.0, static_cast<double>(source_size.height));
+      }
+      // Mirrored (trials 2, 4: x; 4 also y): cells drawn right to left,
+      // so a tied column's owner is drawn before the other map reaches it.
+      const bool mirror_x = trial == 2 || trial == 4, mirror_y = trial == 4;
+      WarpMesh mesh;
+      mesh.allocate(cols, rows);
+      mesh.crop = {0, 0, out.width, out.height};
+      for (int r = 0; r <= rows; ++r)
+        for (int c = 0; c <= cols; ++c) {
+          Vec2f src{static_cast<float>(sx[c]), static_cast<float>(sy[r])};
+          Vec2f dst{static_cast<float>(ox[c]), static_cast<float>(oy[r])};
+          if (mirror_x) {
+            src.x = static_cast<float>(source_size.width - sx[c]);
+            dst.x = static_cast<float>(out.width - ox[c]);
+          }
+          if (mirror_y) {
+            src.y = static_cast<float>(source_size.height - sy[r]);
+            dst.y = static_cast<float>(out.height - oy[r]);
+          }
+          mesh.source[mesh.vertex_index(c, r)] = src;
+          mesh.output[mesh.vertex_index(c, r)] = dst;
+        }
+      expect_matches_reference(source, source_size, mesh, out);
+    }
+  }
+}
+
+// Warps shaped like the floating method's solutions: every grid row
+// horizontal (one y per row, unevenly spaced: by == 0 everywhere), columns
+// leaning by up to a few px per cell (cx != 0) and of uneven widths, the
+// boundary floating a little past the picture: the AVX-512 kernels'
+// top_row path. fast == reference bit for bit.
+TEST(RenderMeshFast, MatchesReferenceOnSolverLikeWarps) {
+  std::mt19937 rng(137);
+  const Size sizes[][2] = {{{1920, 1080}, {1440, 1080}}, {{640, 360}, {480, 360}}, {{333, 301}, {241, 197}}};
+  for (const auto& size : sizes) {
+    const Size source_size = size[0], out = size[1];
+    Image420 source;
+    source.allocate(source_size.width, source_size.height);
+    fill_random(source, rng);
+    for (double lean : {0.5, 2.5, 6.0}) {
+      SCOPED_TRACE(::testing::Message() << source_size.width << "x" << source_size.height << " -> " << out.width << "x"
+                                        << out.height << " lean " << lean);
+      int cols, rows;
+      default_grid(source_size, &cols, &rows);
+      WarpMesh mesh;
+      mesh.allocate(cols, rows);
+      make_baseline_mesh(Method::kLinear, source_size, out, &mesh);
+      std::uniform_real_distribution<double> u(-1, 1);
+      const double cw = static_cast<double>(out.width) / cols, ch = static_cast<double>(out.height) / rows;
+      double row_shift[64], col_shift[64], phase = u(rng) * 3;
+      for (int r = 0; r <= rows; ++r) row_shift[r] = (r == 0 || r == rows) ? 0 : 0.3 * ch * u(rng);
+      for (int c = 0; c <= cols; ++c) col_shift[c] = (c == 0 || c == cols) ? 0.2 * u(rng) : 0.15 * cw * u(rng);
+      for (int r = 0; r <= rows; ++r)
+        for (int c = 0; c <= cols; ++c) {
+          Vec2f& o = mesh.output[mesh.vertex_index(c, r)];
+          // A smooth lean: a few px per cell, varying along the row.
+          const double x = o.x + col_shift[c] + lean * r * std::sin(phase + 0.3 * c);
+          o = Vec2f{static_cast<float>(x), static_cast<float>(o.y + row_shift[r])};
+        }
+      expect_matches_reference(source, source_size, mesh, out);
     }
   }
 }
