@@ -6,6 +6,7 @@
 //   box_mean          vs box_mean_reference
 //   DisparityMatcher::run vs DisparityMatcher::run_reference
 //   histogram_quantiles vs histogram_quantile_reference
+//   weighted_histogram_quantiles vs histogram_quantile_reference of the expanded values
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -225,6 +226,31 @@ TEST(AnalysisKernels, HistogramQuantilesMatchReference) {
     float out[6];
     histogram_quantiles(values.data(), count, qs, 6, hist.data(), out);
     for (int k = 0; k < 6; ++k) EXPECT_EQ(out[k], histogram_quantile_reference(values.data(), count, qs[k])) << count << " q " << qs[k];
+  }
+}
+
+// The colour cue takes its median over the occupied colour bins with their
+// pixel counts: the same quantiles as over the expanded values.
+TEST(AnalysisKernels, WeightedHistogramQuantilesMatchExpanded) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<float> v(-0.1f, 1.1f);
+  std::uniform_int_distribution<int> coin(0, 3), weight(0, 40);
+  std::vector<uint32_t> hist(kQuantileBins);
+  const double qs[] = {0.0, 0.3, 0.5, 0.95, 0.995, 1.0};
+  for (int count : {1, 2, 5, 64, 1024}) {
+    std::vector<float> values(count), expanded;
+    std::vector<uint32_t> weights(count);
+    for (int i = 0; i < count; ++i) {
+      values[i] = coin(rng) == 0 ? 0.0f : v(rng);
+      weights[i] = coin(rng) == 0 ? 0u : static_cast<uint32_t>(weight(rng));  // absent values too
+      expanded.insert(expanded.end(), weights[i], values[i]);
+    }
+    if (expanded.empty()) weights[0] = 1, expanded.push_back(values[0]);
+    const int total = static_cast<int>(expanded.size());
+    float out[6];
+    weighted_histogram_quantiles(values.data(), weights.data(), count, total, qs, 6, hist.data(), out);
+    for (int k = 0; k < 6; ++k)
+      EXPECT_EQ(out[k], histogram_quantile_reference(expanded.data(), total, qs[k])) << count << " q " << qs[k];
   }
 }
 

@@ -34,7 +34,7 @@ struct SignificanceAnalyzer::Impl {
     analysis::Plane8 y, u, v;          // analysis resolution
     analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features
     analysis::Plane8 coarse, prev_coarse;
-    analysis::PlaneF colour, motion_c, depth_c, cue_a, saliency, significance;
+    analysis::PlaneF colour, motion_c, depth_c, cue_a, cue_b, saliency, significance;  // cue_a, cue_b: depth, motion upscaled
     std::vector<int32_t> ids;          // object id per analysis pixel
     Ellipse ellipse;
     // Significant-object extents per analysis row / column (-1: none).
@@ -88,7 +88,6 @@ struct SignificanceAnalyzer::Impl {
   void significant_content(Eye& e);
   void boundary_weights(const Eye& e, GridSignificance* out) const;
   void quad_objects(const Eye& e, int eye_index, GridSignificance* out);
-  float percentile(const float* values, int count, double q);
 };
 
 }  // namespace sr

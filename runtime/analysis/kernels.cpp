@@ -336,6 +336,26 @@ void histogram_quantiles(const float* values, int count, const double* q, int nq
   }
 }
 
+void weighted_histogram_quantiles(const float* values, const uint32_t* weights, int count, int total, const double* q,
+                                  int nq, uint32_t* h, float* out) {
+  std::fill(h, h + kQuantileBins, 0u);
+  for (int i = 0; i < count; ++i) h[quantile_bin(values[i])] += weights[i];
+  // The cumulative search of histogram_quantiles (integer counts, exact in
+  // double either way).
+  for (int k = 0; k < nq; ++k) {
+    const double target = q[k] * total;
+    double acc = 0;
+    out[k] = 1.0f;
+    for (int b = 0; b < kQuantileBins; ++b) {
+      acc += h[b];
+      if (acc >= target) {
+        out[k] = static_cast<float>(b + 1) / kQuantileBins;
+        break;
+      }
+    }
+  }
+}
+
 float histogram_quantile_reference(const float* values, int count, double q) {
   std::vector<uint32_t> hist(kQuantileBins, 0u);  // test only: allocates
   for (int i = 0; i < count; ++i) ++hist[quantile_bin(values[i])];

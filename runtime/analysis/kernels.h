@@ -78,6 +78,12 @@ inline constexpr int kQuantileBins = 256;
 void histogram_quantiles(const float* values, int count, const double* q, int nq, uint32_t* hist, float* out);
 // The plain version, one quantile per pass.
 float histogram_quantile_reference(const float* values, int count, double q);
+// histogram_quantiles of the multiset holding values[i] weights[i] times
+// (total = the sum of the weights): the same counts per bin, so the same
+// quantiles as over the expanded values, in one pass over the distinct
+// ones. hist: scratch of kQuantileBins.
+void weighted_histogram_quantiles(const float* values, const uint32_t* weights, int count, int total, const double* q,
+                                  int nq, uint32_t* hist, float* out);
 
 // Bilinear upscale of `in` to out's size (pixel centres aligned), times `scale`.
 // The plain version; BilinearUpscaler gives the same bits faster.

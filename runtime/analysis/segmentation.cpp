@@ -41,6 +41,16 @@ SR_ROW_DIST_CLONES void row_dist(const uint8_t* const a[kFeatures], int ia, cons
                       max_w);
 }
 
+// row_dist for the default weights (luma_weight_q 2, saliency_weight_q 0),
+// as temporal_row_q2 below.
+SR_ROW_DIST_CLONES void row_dist_q2(const uint8_t* const a[kFeatures], int ia, const uint8_t* const b[kFeatures], int ib, int len,
+                                    int32_t max_w, int32_t* __restrict out) {
+  const uint8_t *a0 = a[0] + ia, *a1 = a[1] + ia, *a2 = a[2] + ia;
+  const uint8_t *b0 = b[0] + ib, *b1 = b[1] + ib, *b2 = b[2] + ib;
+  for (int k = 0; k < len; ++k)
+    out[k] = std::min(2 * std::abs(a0[k] - b0[k]) + 4 * (std::abs(a1[k] - b1[k]) + std::abs(a2[k] - b2[k])), max_w);
+}
+
 // The temporal edges of a row from the best candidates: the weight
 // (saturated; -1 when no candidate lay in the frame) and the anchor node of
 // the previous frame's object there (AVX2: the label lookups are gathers).
@@ -66,6 +76,22 @@ SR_ROW_DIST_CLONES void temporal_row(const uint8_t* const a[kFeatures], int ia, 
   for (int k = 0; k < len; ++k) {
     const int32_t d = lq * std::abs(a0[k] - b0[k]) + 4 * (std::abs(a1[k] - b1[k]) + std::abs(a2[k] - b2[k])) +
                       sq * std::abs(a3[k] - b3[k]);
+    const bool lt = d < best_w[k];
+    best_w[k] = lt ? d : best_w[k];
+    best_j[k] = lt ? j0 + k : best_j[k];
+  }
+}
+
+// temporal_row for the default weights (luma_weight_q 2, saliency_weight_q
+// 0): the same integers (0 x |dS| adds 0), without the multiplications by
+// the run-time weights (a 32-bit vector multiply each, the slowest
+// instruction of the loop) and without the saliency planes' loads.
+SR_ROW_DIST_CLONES void temporal_row_q2(const uint8_t* const a[kFeatures], int ia, const uint8_t* const b[kFeatures], int ib,
+                                        int len, int j0, int32_t* __restrict best_w, int32_t* __restrict best_j) {
+  const uint8_t *a0 = a[0] + ia, *a1 = a[1] + ia, *a2 = a[2] + ia;
+  const uint8_t *b0 = b[0] + ib, *b1 = b[1] + ib, *b2 = b[2] + ib;
+  for (int k = 0; k < len; ++k) {
+    const int32_t d = 2 * std::abs(a0[k] - b0[k]) + 4 * (std::abs(a1[k] - b1[k]) + std::abs(a2[k] - b2[k]));
     const bool lt = d < best_w[k];
     best_w[k] = lt ? d : best_w[k];
     best_j[k] = lt ? j0 + k : best_j[k];
@@ -104,6 +130,34 @@ SR_ROW_DIST_CLONES void stereo_row(const uint8_t* const a[kFeatures], int ia, co
                         4 * (std::abs(a1[x] - static_cast<int>((q >> 8) & 255u)) +
                              std::abs(a2[x] - static_cast<int>((q >> 16) & 255u))) +
                         sq * std::abs(a3[x] - static_cast<int>(q >> 24));
+      const bool take = in & ((best_x[x] < 0) | (d < best_w[x]));
+      best_w[x] = take ? d : best_w[x];
+      best_x[x] = take ? xr : best_x[x];
+    }
+}
+
+// stereo_row for the default weights, as temporal_row_q2.
+SR_ROW_DIST_CLONES void stereo_row_q2(const uint8_t* const a[kFeatures], int ia, const uint32_t* __restrict packed_right,
+                                      const float* __restrict disparity, int w, int32_t* __restrict xr0,
+                                      int32_t* __restrict best_w, int32_t* __restrict best_x) {
+  const uint8_t *a0 = a[0] + ia, *a1 = a[1] + ia, *a2 = a[2] + ia;
+  for (int x = 0; x < w; ++x) {
+    const float v = static_cast<float>(x) - disparity[x];
+    const int t = static_cast<int>(v);
+    const float fr = v - static_cast<float>(t);
+    xr0[x] = t + static_cast<int>(fr >= 0.5f) - static_cast<int>(fr <= -0.5f);
+    best_w[x] = 0, best_x[x] = -1;
+  }
+  // One pass per candidate, each a branch-free loop (selects, not jumps).
+  for (int c = -1; c <= 1; ++c)
+    for (int x = 0; x < w; ++x) {
+      const int xr = xr0[x] + c;
+      const bool in = static_cast<unsigned>(xr) < static_cast<unsigned>(w);
+      // Word 0 when !in (masked, not selected: GCC then gathers).
+      const uint32_t q = packed_right[xr & -static_cast<int>(in)];
+      const int32_t d = 2 * std::abs(a0[x] - static_cast<int>(q & 255u)) +
+                        4 * (std::abs(a1[x] - static_cast<int>((q >> 8) & 255u)) +
+                             std::abs(a2[x] - static_cast<int>((q >> 16) & 255u)));
       const bool take = in & ((best_x[x] < 0) | (d < best_w[x]));
       best_w[x] = take ? d : best_w[x];
       best_x[x] = take ? xr : best_x[x];
@@ -213,6 +267,7 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
   const int w = s_.width, h = s_.height, n = n_;
   const int pixels = eyes_ * n;
   const int lq = s_.luma_weight_q, sq = s_.saliency_weight_q;
+  const bool default_q = lq == 2 && sq == 0;  // the weights of the *_q2 row kernels
   constexpr int32_t kMaxW = kWeightBins - 1;
   // Spatial edges.
   for (int e = 0; e < eyes_; ++e) {
@@ -220,10 +275,12 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
     for (int y = 0; y < h; ++y) {
       int32_t* wr = w_right_.data() + base + y * w;
       int32_t* wd = w_down_.data() + base + y * w;
-      row_dist(f[e], y * w, f[e], y * w + 1, w - 1, lq, sq, kMaxW, wr);
+      if (default_q) row_dist_q2(f[e], y * w, f[e], y * w + 1, w - 1, kMaxW, wr);
+      else row_dist(f[e], y * w, f[e], y * w + 1, w - 1, lq, sq, kMaxW, wr);
       wr[w - 1] = -1;
-      if (y + 1 < h) row_dist(f[e], y * w, f[e], y * w + w, w, lq, sq, kMaxW, wd);
-      else std::fill(wd, wd + w, -1);
+      if (y + 1 >= h) std::fill(wd, wd + w, -1);
+      else if (default_q) row_dist_q2(f[e], y * w, f[e], y * w + w, w, kMaxW, wd);
+      else row_dist(f[e], y * w, f[e], y * w + w, w, lq, sq, kMaxW, wd);
     }
   }
   // Stereo edges: the best of three candidates around the coarse disparity
@@ -238,7 +295,8 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
       for (int x = 0; x < w; ++x)
         pr[x] = static_cast<uint32_t>(r0[x]) | static_cast<uint32_t>(r1[x]) << 8 | static_cast<uint32_t>(r2[x]) << 16 |
                 static_cast<uint32_t>(r3[x]) << 24;
-      stereo_row(f[0], y * w, pr, disparity->px.data() + y * w, w, lq, sq, xr0_.data(), bw, bx);
+      if (default_q) stereo_row_q2(f[0], y * w, pr, disparity->px.data() + y * w, w, xr0_.data(), bw, bx);
+      else stereo_row(f[0], y * w, pr, disparity->px.data() + y * w, w, lq, sq, xr0_.data(), bw, bx);
       int32_t* ws = w_stereo_.data() + y * w;
       int32_t* ts = to_stereo_.data() + y * w;
       for (int x = 0; x < w; ++x) {
@@ -267,7 +325,10 @@ void VolumeSegmenter::build_edges(const uint8_t* const f[2][kFeatures], const ui
           const int dx = kDx[c] - ox;  // px = x + dx
           const int x0 = std::max(0, -dx), x1 = std::min(w, w - dx);
           if (x0 >= x1) continue;
-          temporal_row(f[e], y * w + x0, pf[e], py * w + x0 + dx, x1 - x0, lq, sq, py * w + dx + x0, bw + x0, bj + x0);
+          if (default_q)
+            temporal_row_q2(f[e], y * w + x0, pf[e], py * w + x0 + dx, x1 - x0, py * w + dx + x0, bw + x0, bj + x0);
+          else
+            temporal_row(f[e], y * w + x0, pf[e], py * w + x0 + dx, x1 - x0, lq, sq, py * w + dx + x0, bw + x0, bj + x0);
         }
         temporal_finish(bw, bj, pl, w, pixels, kMaxW, w_time_.data() + base + y * w, to_time_.data() + base + y * w);
       }

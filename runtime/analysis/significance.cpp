@@ -201,7 +201,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
     E.y.allocate(w, h), E.u.allocate(w, h), E.v.allocate(w, h);
     E.fy.allocate(w, h), E.fu.allocate(w, h), E.fv.allocate(w, h), E.fs.allocate(w, h);
     E.coarse.allocate(on ? cw : 0, on ? ch : 0), E.prev_coarse.allocate(on ? cw : 0, on ? ch : 0);
-    E.colour.allocate(w, h), E.cue_a.allocate(w, h), E.saliency.allocate(w, h), E.significance.allocate(w, h, 0.1f);
+    E.colour.allocate(w, h), E.cue_a.allocate(w, h), E.cue_b.allocate(w, h), E.saliency.allocate(w, h), E.significance.allocate(w, h, 0.1f);
     E.motion_c.allocate(on ? cw : 0, on ? ch : 0), E.depth_c.allocate(on ? cw : 0, on ? ch : 0);
     E.ids.assign(on ? n : 0, 0);
     E.row_min.assign(ah, -1), E.row_max.assign(ah, -1), E.col_min.assign(aw, -1), E.col_max.assign(aw, -1);
@@ -271,12 +271,6 @@ void SignificanceAnalyzer::Impl::prepare_eye(const Image420& img, Eye& e) {
   analysis::half_size(e.y, &e.coarse);
 }
 
-float SignificanceAnalyzer::Impl::percentile(const float* values, int count, double q) {
-  float out;
-  analysis::histogram_quantiles(values, count, &q, 1, value_hist.data(), &out);
-  return out;
-}
-
 // Colour cue: global contrast of each colour against the whole frame
 // (histogram contrast, Cheng et al.), in YCbCr, the chroma opponent axes
 // counting twice as much as luma (textures live in luma; objects stand out
@@ -318,14 +312,23 @@ void SignificanceAnalyzer::Impl::colour_cue(Eye& e) {
   // Relative to the typical (median-pixel) contrast, so the bulk of the frame
   // sits near 0 and a frame without outstanding colours stays dull: the
   // floor of 24 levels keeps small differences from being stretched to 1.
-  float* out = e.colour.px.data();
-  for (int i = 0; i < n; ++i) out[i] = bin_contrast[bins[i]];
-  // Median through a 256-bin histogram of contrast / top.
+  // Median through a 256-bin histogram of contrast / top. A pixel's
+  // contrast is its bin's, so the occupied bins with their pixel counts give
+  // the same histogram as the pixels (weighted_histogram_quantiles), and the
+  // normalised contrast is computed once per bin by the same float
+  // expression, then looked up per pixel.
   const float norm = std::max(top, 1.0f);
-  for (int i = 0; i < n; ++i) tmpf.px[i] = out[i] / norm;
-  const float med = percentile(tmpf.px.data(), n, 0.5) * norm;
+  float qv[kColourBins], lut[kColourBins];
+  uint32_t qw[kColourBins];
+  for (int i = 0; i < occ; ++i) qv[i] = bin_contrast[occupied[i]] / norm, qw[i] = hist_n[occupied[i]];
+  const double half = 0.5;
+  float p50;
+  analysis::weighted_histogram_quantiles(qv, qw, occ, n, &half, 1, value_hist.data(), &p50);
+  const float med = p50 * norm;
   const float span = std::max(top - med, 24.0f);
-  for (int i = 0; i < n; ++i) tmpf.px[i] = std::clamp((out[i] - med) / span, 0.0f, 1.0f);
+  for (int i = 0; i < occ; ++i) lut[occupied[i]] = std::clamp((bin_contrast[occupied[i]] - med) / span, 0.0f, 1.0f);
+  float* t = tmpf.px.data();
+  for (int i = 0; i < n; ++i) t[i] = lut[bins[i]];
   analysis::box_mean(tmpf, 1, &tmpf2, &e.colour);
 }
 
@@ -392,17 +395,24 @@ void SignificanceAnalyzer::Impl::combine_saliency(Eye& e, bool with_depth, bool 
   const float wm = with_motion ? static_cast<float>(s.motion_weight) : 0.0f;
   const float total = wc + wd + wm;
   float* S = e.saliency.px.data();
-  for (int i = 0; i < n; ++i) S[i] = wc * e.colour.px[i];
-  if (wd > 0) {
-    up_coarse.run(e.depth_c, 1.0f, &e.cue_a);
-    for (int i = 0; i < n; ++i) S[i] += wd * e.cue_a.px[i];
-  }
-  if (wm > 0) {
-    up_coarse.run(e.motion_c, 1.0f, &e.cue_a);
-    for (int i = 0; i < n; ++i) S[i] += wm * e.cue_a.px[i];
-  }
   const float inv = total > 0 ? 1.0f / total : 0.0f;
-  for (int i = 0; i < n; ++i) S[i] = std::clamp(S[i] * inv, 0.0f, 1.0f);
+  // One pass: per pixel ((wc C + wd D) + wm M) x inv, clamped: the same
+  // float operations in the same order as a pass per cue (no contraction:
+  // -ffp-contract=off).
+  const float* C = e.colour.px.data();
+  const float* D = e.cue_a.px.data();
+  const float* M = e.cue_b.px.data();
+  if (wd > 0) up_coarse.run(e.depth_c, 1.0f, &e.cue_a);
+  if (wm > 0) up_coarse.run(e.motion_c, 1.0f, &e.cue_b);
+  if (wd > 0 && wm > 0) {
+    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wd * D[i] + wm * M[i]) * inv, 0.0f, 1.0f);
+  } else if (wd > 0) {
+    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wd * D[i]) * inv, 0.0f, 1.0f);
+  } else if (wm > 0) {
+    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wm * M[i]) * inv, 0.0f, 1.0f);
+  } else {
+    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i]) * inv, 0.0f, 1.0f);
+  }
   if (any_protect)
     for (int i = 0; i < n; ++i)
       if (protect_mask[i]) S[i] = 1.0f;
