@@ -10,6 +10,14 @@ namespace sr {
 
 namespace {
 
+// The error-based stop (WarpSolverSettings::stop_error_px): estimated every
+// kErrorStride iterations, and trusted only once the relative residual is
+// within kErrorStopMaxResidual of the tolerance (a start still far off can
+// move little per iteration and converge slowly: a small step there is not a
+// small error).
+constexpr int kErrorStride = 6;
+constexpr double kErrorStopMaxResidual = 64;
+
 double dot_n(const double* a, const double* b, int n) {
   double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
   int i = 0;
@@ -21,6 +29,13 @@ double dot_n(const double* a, const double* b, int n) {
   }
   for (; i < n; ++i) s0 += a[i] * b[i];
   return (s0 + s1) + (s2 + s3);
+}
+
+// max |a_i - b_i| (order-free, so exact at any vector width).
+double max_abs_diff(const double* a, const double* b, int n) {
+  double m = 0;
+  for (int i = 0; i < n; ++i) m = std::max(m, std::abs(a[i] - b[i]));
+  return m;
 }
 
 double wnorm2(const double* a, const double* w, int n) {
@@ -121,8 +136,11 @@ SR_SOLVER_CLONES double add_dot(double* __restrict z, const double* __restrict z
 // Preconditioned CG on the free unknowns (the eliminated ones stay at their
 // values: search directions are zero there, so this is CG on A_ff exactly).
 // Stops when ||D^-1/2 r|| <= tol ||D^-1/2 r_uniform||: the Jacobi-scaled
-// residual relative to that of the cold start. Returns the iterations used.
-int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
+// residual relative to that of the cold start, or (stop_px > 0) when the
+// error estimated from the last kErrorStride steps is below stop_px
+// (shrink-frame pixels; WarpSolverSettings::stop_error_px). *converged says
+// whether either held within the budget. Returns the iterations used.
+int WarpSolver::cg(double tol, double stop_px, int budget, double* residual, bool* nan, bool* converged) {
   const int n = length_;
   double* u = u_.data();
   double* r = r_.data();
@@ -133,6 +151,7 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
   const double* fr = free_.data();
   const double* wd = inv_sqrt_diag_.data();
   *nan = false;
+  *converged = false;
   // The reference: the residual of the uniform scale on this system. Eq. 6
   // targets are met exactly there, so it measures the interior forces only,
   // not the spread of the boundary weights (which would dominate ||b||).
@@ -157,7 +176,10 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
     *nan = true;
     return 0;
   }
-  if (res <= tol) return 0;
+  if (res <= tol) {
+    *converged = true;
+    return 0;
+  }
   // The representative edges first (relax_representative_edges()): their
   // residual is the slow part of a warm start, and the cycle does not resolve it.
   relax_representative_edges(r);
@@ -169,11 +191,18 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
     *nan = true;
     return 0;
   }
-  if (res <= tol) return 0;
+  if (res <= tol) {
+    *converged = true;
+    return 0;
+  }
   double rz;
   precondition(r, z, &rz);
   for (int i = 0; i < n; ++i) p[i] = z[i];
   int it = 0;
+  double* snap = u_snap_.data();
+  if (stop_px > 0) std::copy(u, u + n, snap);
+  double snap_res = res;
+  int snap_it = 0;
   while (it < budget) {
     ++it;
     apply_operator(p, q);
@@ -188,7 +217,21 @@ int WarpSolver::cg(double tol, int budget, double* residual, bool* nan) {
       *nan = true;
       break;
     }
-    if (res <= tol) break;
+    if (res <= tol) {
+      *converged = true;
+      break;
+    }
+    if (stop_px > 0 && it - snap_it == kErrorStride) {
+      const double moved = max_abs_diff(u, snap, n);
+      const double ratio = res / snap_res;
+      if (ratio < 1 && res <= kErrorStopMaxResidual * tol && moved * ratio / (1 - ratio) <= stop_px) {
+        *converged = true;
+        break;
+      }
+      std::copy(u, u + n, snap);
+      snap_res = res;
+      snap_it = it;
+    }
     double rz_new;
     precondition(r, z, &rz_new);
     const double beta = rz_new / rz;

@@ -95,8 +95,8 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
                             " stride " + std::to_string(s.stride));
   if (!(s.alpha >= 0 && s.alpha <= 1) || !(s.k_max > 0))
     return invalid_argument("solver: need 0 <= alpha <= 1 and k_max > 0");
-  if (!(s.tolerance > 0 && s.tolerance < 1) || s.max_iterations < 1)
-    return invalid_argument("solver: need 0 < tolerance < 1 and max_iterations >= 1");
+  if (!(s.tolerance > 0 && s.tolerance < 1) || s.max_iterations < 1 || !(s.stop_error_px >= 0))
+    return invalid_argument("solver: need 0 < tolerance < 1, max_iterations >= 1 and stop_error_px >= 0");
   if (!(s.fixed_warp_fraction >= 0 && s.fixed_warp_fraction <= 1))
     return invalid_argument("solver: fixed_warp_fraction must be in [0, 1]");
   // beta = 0 would leave a frame with no content (every Eq. 6 weight soft)
@@ -134,6 +134,7 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
     ws_ = wsrc_;
     hs_ = th * wsrc_ / tw;
   }
+  stop_px_ = s.stop_error_px / scale_;  // the estimate is in shrink-frame pixels
   const double src_len = horizontal_ ? wsrc_ : hsrc_, dst_len = horizontal_ ? ws_ : hs_;
   edge_lo_ = 0;
   // kFixed warps with hard boundaries to an intermediate size, then crops.
@@ -146,7 +147,7 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   length_ = nx_ + ny_ + 3 * pad_;
   const std::size_t n = static_cast<std::size_t>(length_);
   for (std::vector<double>* v : {&w_c_, &w_r_, &w_t_, &w_e_, &diag_, &b_, &free_, &extra_, &fixed_val_, &u_, &r_, &z_,
-                                 &p_, &q_, &inv_sqrt_diag_, &u_ref_, &post_, &u_prev_, &tl_a_, &tl_b_, &tl_c_, &tl_w_,
+                                 &p_, &q_, &inv_sqrt_diag_, &u_ref_, &post_, &u_prev_, &u_snap_, &tl_a_, &tl_b_, &tl_c_, &tl_w_,
                                  &edge_w_c_, &edge_w_r_, &lambda_, &lambda_target_, &energy_tmp_})
     v->assign(n, 0.0);
   hard_.assign(n, 0);
@@ -1053,13 +1054,14 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
   for (int round = 0; round < kMaxRounds; ++round) {
     assemble(sig);
     precond_setup();
-    total += cg(tol_, s_.max_iterations - total, &res, &nan);
+    bool converged = false;
+    total += cg(tol_, stop_px_, s_.max_iterations - total, &res, &nan, &converged);
     report->relative_residual = res;
     if (nan) {
       reason = "nan";
       break;
     }
-    if (!(res <= tol_)) {
+    if (!converged) {
       reason = "no convergence";
       break;
     }
@@ -1106,7 +1108,8 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
     std::copy(u_.begin(), u_.end(), u_prev_.begin());
     double ref_res;
     bool ref_nan;
-    cg(kCheckTolerance, kCheckBudget, &ref_res, &ref_nan);
+    bool ref_converged = false;
+    cg(kCheckTolerance, 0, kCheckBudget, &ref_res, &ref_nan, &ref_converged);
     double err = 0;
     for (int f = 0; f < frames_; ++f)
       for (int e = 0; e < eyes_; ++e)
@@ -1531,7 +1534,14 @@ void WarpSolver::advance(int count) {
   } else {
     for (int e = 0; e < eyes_; ++e)
       for (int v = 0; v < nv_; ++v) anchor_x_[static_cast<std::size_t>(e) * nv_ + v] = post_[x_index(last, e, v)];
-    for (int v = 0; v < nv_; ++v) anchor_y_[v] = post_[y_index(last, v)];
+    // y: the raw solution, not the emitted rows. Those are levelled
+    // (level_rows(): one y per row and frame), a projection the energy does
+    // not know; tied to it, the next window's frame 0 started 3-4e-2 off in
+    // y (relative scaled residual, real clips: most of the whole warm
+    // start's), and CG paid for pulling the warm start level at frame 0 and
+    // back again. Emitted frames stay continuous: each is the levelled,
+    // smoothed raw track, and the raw track is tied across windows here.
+    for (int v = 0; v < nv_; ++v) anchor_y_[v] = u_[y_index(last, v)];
     anchor_crop_ = crop_off_[last];
     // Warm start: the raw solution shifted by `count` frames.
     const int keep = frames_ - count;

@@ -31,19 +31,28 @@ struct WarpSolverSettings {
   int window = 30, stride = 8;              // W and S (ALGORITHM.md clarification 7)
   enum class Mode { kFloating, kFixed } mode = Mode::kFloating;
   double alpha = 0.5, k_max = 100;  // Eq. 4
-  // Stopping rule: the Jacobi-scaled residual ||D^-1/2 (b - A x)|| relative to
-  // that of the uniform scale (the cold start), D = diag A, over the free
-  // unknowns, falls below tolerance * q^1.5, q = min(1, 640 /
+  // Stopping rule, two tests; CG stops at the first that holds.
+  // (1) The residual floor: the Jacobi-scaled residual ||D^-1/2 (b - A x)||
+  // relative to that of the uniform scale (the cold start), D = diag A, over
+  // the free unknowns, falls below tolerance * q^1.5, q = min(1, 640 /
   // max(target_width, target_height)). The measure is relative, and the
   // uniform scale's residual grows with the frame, so the error it leaves in
   // output pixels grows with the output size: the factor keeps the pixel
-  // bound above 640 px (1920x1080 -> 1440x1080 stops at tolerance / 3.4;
-  // with q alone, 0.068 px there after the levelled rows, docs/SOLVER.md).
-  // The shipped value keeps error_px <= 0.05 px (docs/SOLVER.md): 3.5e-5
-  // left 0.054 px on one fixture (seed 41, 126 frames, 5 objects) after the
-  // representative-edge step; 2.5e-5 gives it 0.031 / 0.041 px (640x360 /
-  // 1920x1080) for about 3 more warm iterations.
-  double tolerance = 2.5e-5;
+  // bound above 640 px (docs/SOLVER.md).
+  // (2) The error estimate: every 6 iterations, the largest vertex move over
+  // them, m, and the residual's ratio over them, g (a proxy for the error's
+  // decay): the error left is about m g / (1 - g) (CG's error is the sum of
+  // the steps still to come, decaying geometrically), in output pixels; below
+  // stop_error_px, with the residual within 64x of the floor, the window
+  // stops. Why both: a relative residual does not say pixels. At the old
+  // single rule (2.5e-5) the error left ranged from 0.0004 px (a real office
+  // clip) to 0.059 px (a fast synthetic pan, over the 0.05 bound), so most
+  // windows ran too long and a few stopped too early. With the two tests,
+  // over 20 clip x aspect runs (docs/SOLVER.md, "Error-based stop"): 21%
+  // fewer iterations, and error_px_max 0.024 px at most (was 0.059).
+  // stop_error_px = 0 leaves the floor alone (--solver-check's reference).
+  double tolerance = 6.25e-6;
+  double stop_error_px = 0.015;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
   bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
   bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
@@ -185,7 +194,7 @@ class WarpSolver {
  private:
   void assemble(const GridSignificance* const* sig);
   void uniform_start(int f_begin);
-  int cg(double tolerance, int budget, double* residual, bool* nan);
+  int cg(double tolerance, double stop_px, int budget, double* residual, bool* nan, bool* converged);
   void relax_representative_edges(const double* r);  // u += B^-1 r on every C's unknowns (warp_cg.cpp)
   void precond_setup();
   void precondition(const double* r, double* z, double* rz);  // z = M^-1 r; with rz also r'z
@@ -282,7 +291,7 @@ class WarpSolver {
 
   // CG vectors.
   std::vector<double> uniform_;  // the uniform scale, every frame of the window
-  std::vector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_;
+  std::vector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_, u_snap_;
   // Time-line preconditioner: per node the factored 2x2 (x) or scalar (y) pivots.
   // tl_w_: the z-edge coupling to the next frame, zero if either end is eliminated.
   std::vector<double> tl_a_, tl_b_, tl_c_, tl_w_;
@@ -298,6 +307,7 @@ class WarpSolver {
   double anchor_crop_ = 0;
 
   double tol_ = 0;  // tolerance with the output-size factor (settings)
+  double stop_px_ = 0;  // stop_error_px in shrink-frame pixels
   Eigen::ComputationInfo info_ = Eigen::Success;
   int last_iterations_ = 0;
   double last_error_ = 0;

@@ -803,6 +803,7 @@ TEST(Solver, ExtremeScalesStillConverge) {
   for (const Case& c : {Case{64, 36, 48, 36, 1.0f}, Case{7680, 4320, 5760, 4320, 1.0f}, Case{640, 360, 480, 360, 1e-4f},
                         Case{640, 360, 480, 360, 1e6f}, Case{640, 360, 240, 360, 1.0f}}) {
     WarpSolverSettings s = default_settings(c.w, c.h, c.tw, c.th);
+    s.check = true;  // the error-based stop must not be fooled by the scale either
     Clip clip = make_clip(random_synthetic_scene(s.grid, 17, 4), 30);
     for (GridSignificance& g : clip.sig)
       for (std::vector<float>* v : {&g.left, &g.right, &g.top, &g.bottom})
@@ -816,7 +817,10 @@ TEST(Solver, ExtremeScalesStillConverge) {
     });
     for (const WindowReport& r : reps) {
       EXPECT_TRUE(r.converged) << c.w << "x" << c.h << " scale " << c.lambda_scale << " " << r.fallback_reason;
-      EXPECT_LE(r.relative_residual, s.tolerance);
+      // Stopped by the residual floor or by the error estimate, which is
+      // trusted only within 64x of the floor (warp_cg.cpp).
+      EXPECT_LE(r.relative_residual, 64 * s.tolerance);
+      EXPECT_LE(r.error_px, 0.05) << c.w << "x" << c.h << " scale " << c.lambda_scale;
     }
   }
 }
