@@ -762,6 +762,29 @@ TEST(Solver, CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance) {
   }
 }
 
+// The error-based stop (WarpSolverSettings::stop_error_px, docs/SOLVER.md
+// "Error-based stop") against the residual floor alone, on the check test's
+// clips (whose errors at the shipped settings, the estimate included, the
+// test above bounds): it must save iterations.
+TEST(Solver, ErrorBasedStopSavesIterations) {
+  long total[2] = {0, 0};  // floor only, with the estimate
+  for (int with_estimate = 0; with_estimate < 2; ++with_estimate)
+    for (uint32_t seed = 30; seed < 34; ++seed) {
+      const bool wide = seed == 33;
+      WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+      if (!with_estimate) s.stop_error_px = 0;
+      Clip clip = make_clip(random_synthetic_scene(s.grid, seed, 3 + seed % 4), 54);
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      for (const WindowReport& r : run_clip(solver, s, clip, 54, [](int, WarpSolver&, int) {})) {
+        EXPECT_TRUE(r.converged);
+        total[with_estimate] += r.iterations;
+      }
+    }
+  // Measured: 2219 and 1416.
+  EXPECT_LT(total[1] * 5, total[0] * 4) << "floor only " << total[0] << ", with the estimate " << total[1];
+}
+
 // Issue 4's iteration target on the bench's fixture (tests/bench/
 // bench_solver.cpp: random scene seed 7, 5 objects, windows of 30 frames at
 // stride 8 from the scene start, the first, cold, window not counted): the
