@@ -762,6 +762,29 @@ TEST(Solver, CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance) {
   }
 }
 
+// The error-based stop (WarpSolverSettings::stop_error_px, docs/SOLVER.md
+// "Error-based stop") against the residual floor alone, on the check test's
+// clips (whose errors at the shipped settings, the estimate included, the
+// test above bounds): it must save iterations.
+TEST(Solver, ErrorBasedStopSavesIterations) {
+  long total[2] = {0, 0};  // floor only, with the estimate
+  for (int with_estimate = 0; with_estimate < 2; ++with_estimate)
+    for (uint32_t seed = 30; seed < 34; ++seed) {
+      const bool wide = seed == 33;
+      WarpSolverSettings s = default_settings(640, 360, wide ? 640 : 480, wide ? 274 : 360);
+      if (!with_estimate) s.stop_error_px = 0;
+      Clip clip = make_clip(random_synthetic_scene(s.grid, seed, 3 + seed % 4), 54);
+      WarpSolver solver;
+      ASSERT_TRUE(solver.open(s).is_ok());
+      for (const WindowReport& r : run_clip(solver, s, clip, 54, [](int, WarpSolver&, int) {})) {
+        EXPECT_TRUE(r.converged);
+        total[with_estimate] += r.iterations;
+      }
+    }
+  // Measured: 2219 and 1416.
+  EXPECT_LT(total[1] * 5, total[0] * 4) << "floor only " << total[0] << ", with the estimate " << total[1];
+}
+
 // Issue 4's iteration target on the bench's fixture (tests/bench/
 // bench_solver.cpp: random scene seed 7, 5 objects, windows of 30 frames at
 // stride 8 from the scene start, the first, cold, window not counted): the
@@ -803,6 +826,7 @@ TEST(Solver, ExtremeScalesStillConverge) {
   for (const Case& c : {Case{64, 36, 48, 36, 1.0f}, Case{7680, 4320, 5760, 4320, 1.0f}, Case{640, 360, 480, 360, 1e-4f},
                         Case{640, 360, 480, 360, 1e6f}, Case{640, 360, 240, 360, 1.0f}}) {
     WarpSolverSettings s = default_settings(c.w, c.h, c.tw, c.th);
+    s.check = true;  // the error-based stop must not be fooled by the scale either
     Clip clip = make_clip(random_synthetic_scene(s.grid, 17, 4), 30);
     for (GridSignificance& g : clip.sig)
       for (std::vector<float>* v : {&g.left, &g.right, &g.top, &g.bottom})
@@ -816,7 +840,10 @@ TEST(Solver, ExtremeScalesStillConverge) {
     });
     for (const WindowReport& r : reps) {
       EXPECT_TRUE(r.converged) << c.w << "x" << c.h << " scale " << c.lambda_scale << " " << r.fallback_reason;
-      EXPECT_LE(r.relative_residual, s.tolerance);
+      // Stopped by the residual floor or by the error estimate, which is
+      // trusted only within 64x of the floor (warp_cg.cpp).
+      EXPECT_LE(r.relative_residual, 64 * s.tolerance);
+      EXPECT_LE(r.error_px, 0.05) << c.w << "x" << c.h << " scale " << c.lambda_scale;
     }
   }
 }
