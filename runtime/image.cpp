@@ -2,8 +2,41 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <new>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 namespace sr {
+
+namespace {
+
+constexpr std::size_t kHugePage = std::size_t{2} << 20;
+
+// Picture storage, uninitialised (allocate() fills it once; a zeroing vector
+// wrote every byte twice). Why not plain new: the pools are large (a 1080p
+// sbs floating run holds ~260 MB of pictures, sized at open) and touching
+// them page by page cost more than the rest of open(): in this VM a 4 kB
+// page fault is expensive, and a 2-frame 1080p run spent 67% of its 1.8 s in
+// open(), most of it in page faults under the zeroing. Buffers of 2 MB and
+// more are aligned to 2 MB and advised as transparent huge pages (Linux
+// MADV_HUGEPAGE; the system's THP mode here is "madvise"), whole huge pages
+// only, so the tail keeps 4 kB pages and the RSS grows by nothing. Still
+// malloc-family (posix_memalign): sanitizers and the allocation-failure
+// fuzzer see it, and a failure throws std::bad_alloc as a vector would.
+uint8_t* allocate_storage(std::size_t bytes) {
+  const bool huge = bytes >= kHugePage;
+  void* p = nullptr;
+  if (posix_memalign(&p, huge ? kHugePage : static_cast<std::size_t>(Image420::kAlign), bytes) != 0 || !p)
+    throw std::bad_alloc();
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (huge) madvise(p, bytes / kHugePage * kHugePage, MADV_HUGEPAGE);  // advice only: failure changes nothing
+#endif
+  return static_cast<uint8_t*>(p);
+}
+
+}  // namespace
 
 std::size_t Image420::storage_bytes_for(int width, int height) {
   std::size_t total = 0;
@@ -13,20 +46,27 @@ std::size_t Image420::storage_bytes_for(int width, int height) {
 }
 
 void Image420::allocate(int width, int height) {
-  if (width != width_ || height != height_ || storage_.empty()) {
-    width_ = width;
-    height_ = height;
+  if (width != width_ || height != height_ || !storage_) {
+    int stride[kPlanes];
     std::size_t total = 0;
     std::size_t offsets[kPlanes];
     for (int p = 0; p < kPlanes; ++p) {
-      stride_[p] = (plane_width(p) + kAlign - 1) / kAlign * kAlign;
+      stride[p] = (plane_width(width, p) + kAlign - 1) / kAlign * kAlign;
       offsets[p] = total;
-      total += static_cast<std::size_t>(stride_[p]) * plane_height(p);
+      total += static_cast<std::size_t>(stride[p]) * plane_height(height, p);
     }
-    storage_.assign(total + kAlign, 0);
-    const auto base = reinterpret_cast<std::uintptr_t>(storage_.data());
-    const std::size_t pad = (kAlign - base % kAlign) % kAlign;
-    for (int p = 0; p < kPlanes; ++p) data_[p] = storage_.data() + pad + offsets[p];
+    // total + kAlign, as storage_bytes_for() accounts (the padding of the
+    // unaligned storage this replaced; the start is aligned now). Allocated
+    // before anything changes: on std::bad_alloc the image stays as it was.
+    std::unique_ptr<uint8_t, FreeStorage> storage(allocate_storage(total + kAlign));
+    storage_ = std::move(storage);
+    storage_size_ = total + kAlign;
+    width_ = width;
+    height_ = height;
+    for (int p = 0; p < kPlanes; ++p) {
+      stride_[p] = stride[p];
+      data_[p] = storage_.get() + offsets[p];
+    }
   }
   fill();
 }

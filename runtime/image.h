@@ -4,7 +4,9 @@
 // Storage is allocated once, by allocate(), at a stage's open(); the frame
 // loop only writes into it.
 #include <cstdint>
+#include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <vector>
 
 namespace sr {
@@ -34,7 +36,8 @@ class Image420 {
   // nothing is allocated or copied, and the planes must outlive the view.
   // The view owns no storage (storage_bytes() is 0).
   void wrap(int width, int height, uint8_t* const data[kPlanes], const int stride[kPlanes]) {
-    storage_ = {};
+    storage_.reset();
+    storage_size_ = 0;
     width_ = width;
     height_ = height;
     for (int p = 0; p < kPlanes; ++p) {
@@ -62,7 +65,7 @@ class Image420 {
   // True when both have the same size and the same visible pixels.
   bool same_pixels(const Image420& other) const;
   // Bytes held by the storage (for memory accounting at open).
-  std::size_t storage_bytes() const { return storage_.size(); }
+  std::size_t storage_bytes() const { return storage_size_; }
   // What storage_bytes() would be after allocate(width, height).
   static std::size_t storage_bytes_for(int width, int height);
 
@@ -70,7 +73,11 @@ class Image420 {
   int width_ = 0, height_ = 0;
   int stride_[kPlanes] = {0, 0, 0};
   uint8_t* data_[kPlanes] = {nullptr, nullptr, nullptr};
-  std::vector<uint8_t> storage_;
+  struct FreeStorage {
+    void operator()(uint8_t* p) const noexcept { std::free(p); }
+  };
+  std::unique_ptr<uint8_t, FreeStorage> storage_;  // allocate_storage() in image.cpp
+  std::size_t storage_size_ = 0;
 };
 
 // Copies a rectangle of `src` (luma coordinates; x, y, width and height even
