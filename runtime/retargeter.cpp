@@ -138,11 +138,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
       }
     }
   for (int e = 0; e < 2; ++e) baseline_meshes_[e].allocate(cols, rows);
-  for (int e = 0; e < geometry_.eyes; ++e) {
-    out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
-    SR_RETURN_IF_ERROR(renderers_[e].open(settings.source_eye.stored, geometry_.eye.stored));
-  }
-  packed_.allocate(geometry_.packed.width, geometry_.packed.height);
+  SR_RETURN_IF_ERROR(open_output_images());
   for (int e = 0; e < 2; ++e) last_meshes_[e] = &baseline_meshes_[0];
   reset();
   stats_ = RetargetStats{};
@@ -277,11 +273,40 @@ Status Retargeter::apply_pending_target() {
 Status Retargeter::switch_output_geometry(int generation) {
   geometry_ = next_geometry_;
   geometry_generation_ = generation;
+  return open_output_images();
+}
+
+// The packed frame, the output eyes and their renderers, for geometry_.
+// Where the packing puts each eye in a rectangle of the frame (every layout
+// but anaglyph), the eyes are views of those rectangles: the renderers
+// write the packed frame and nothing is copied per frame (pack_eyes moved
+// 4.7 MB a frame at 1080p sbs, about 1 ms on the caller's thread).
+Status Retargeter::open_output_images() {
+  packed_.allocate(geometry_.packed.width, geometry_.packed.height);
+  const Size packed{packed_.width(), packed_.height()};
+  eyes_in_packed_ = !geometry_.anaglyph;
   for (int e = 0; e < geometry_.eyes; ++e) {
-    out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
+    const ImageRect r = eye_rect(geometry_.packing, packed, e);
+    // (Chroma at half resolution: the rectangle's corner must be even.)
+    eyes_in_packed_ = eyes_in_packed_ && r.x % 2 == 0 && r.y % 2 == 0 && r.width == geometry_.eye.stored.width &&
+                      r.height == geometry_.eye.stored.height;
+  }
+  for (int e = 0; e < geometry_.eyes; ++e) {
+    if (eyes_in_packed_) {
+      const ImageRect r = eye_rect(geometry_.packing, packed, e);
+      uint8_t* planes[Image420::kPlanes];
+      int strides[Image420::kPlanes];
+      for (int p = 0; p < Image420::kPlanes; ++p) {
+        const int sx = p == 0 ? 0 : 1;
+        strides[p] = packed_.stride(p);
+        planes[p] = packed_.row(p, r.y >> sx) + (r.x >> sx);
+      }
+      out_eye_[e].wrap(r.width, r.height, planes, strides);
+    } else {
+      out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
+    }
     SR_RETURN_IF_ERROR(renderers_[e].open(settings_.source_eye.stored, geometry_.eye.stored));
   }
-  packed_.allocate(geometry_.packed.width, geometry_.packed.height);
   return Status::ok();
 }
 
@@ -492,7 +517,7 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   if (geometry_.anaglyph) {
     // BT.709: the matrix of HD sources; the mix is a display convenience.
     SR_RETURN_IF_ERROR(make_anaglyph(out_eye_[0], out_eye_[1], geometry_.anaglyph_kind, YuvMatrix::kBt709, packed_));
-  } else {
+  } else if (!eyes_in_packed_) {
     pack_eyes(out_eye_[0], out_eye_[geometry_.eyes - 1], geometry_.packing, packed_);
   }
   const double t2 = platform::monotonic_seconds();

@@ -212,6 +212,7 @@ class Retargeter {
   Status open_warp_stages();
   Status apply_pending_target();
   Status switch_output_geometry(int generation);
+  Status open_output_images();
 
   RetargetSettings settings_;
   OutputGeometry geometry_;
@@ -233,6 +234,7 @@ class Retargeter {
   Renderer renderers_[2];
   Image420 out_eye_[2];
   Image420 packed_;
+  bool eyes_in_packed_ = false;  // out_eye_ are views into packed_ (open_output_images())
   SceneCutDetector cuts_;
   std::unique_ptr<SignificanceAnalyzer> analyzer_;
   std::unique_ptr<WarpSolver> solver_;
