@@ -139,9 +139,10 @@ class WarpSolver {
   // (otherwise it is allocated here, once).
   void get_mesh(int f, int e, WarpMesh* mesh) const;
   // Frames [0, count) are final. The next window's frame 0 is today's frame
-  // `count`; frame count-1, as emitted, becomes the anchor the next window's
-  // first frame is tied to by an Eq. 3 z-edge; the warm start is the solution
-  // shifted by `count`, new frames filled from the last known one.
+  // `count`; frame count-1 (x as emitted, y as solved: the emitted rows are
+  // levelled) becomes the anchor the next window's first frame is tied to by
+  // an Eq. 3 z-edge; the warm start is the solution shifted by `count`, new
+  // frames filled from the last known one.
   void advance(int count);
 
   // Telemetry of the last CG solve, in the shape of Eigen's iterative solvers.
