@@ -38,13 +38,18 @@ class SceneCutDetector {
   double last_histogram_distance() const { return histogram_distance_; }
   double last_thumbnail_difference() const { return thumbnail_difference_; }
 
- private:
+  // What push() measures of a frame: compute() is the fast one (column sums
+  // per band of rows, four interleaved histograms), compute_reference() the
+  // plain loops; the same numbers (tests/test_scene_cut.cpp).
   struct Signature {
     std::array<uint8_t, kThumbWidth * kThumbHeight> thumb{};
     std::array<std::array<uint32_t, kBins>, 3> histogram{};
     uint32_t samples[3] = {0, 0, 0};
   };
   static void compute(const Image420& frame, Signature* out);
+  static void compute_reference(const Image420& frame, Signature* out);
+
+ private:
   Signature signatures_[2];
   int current_ = 0;
   bool have_previous_ = false;

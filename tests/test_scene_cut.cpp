@@ -83,3 +83,36 @@ TEST(SceneCut, FirstFrameIsNoCutAndResetForgets) {
 
 }  // namespace
 }  // namespace sr
+
+namespace sr {
+namespace {
+
+// The fast signature (column sums per band, interleaved histograms) against
+// the plain loops, on random pictures of odd and even sizes, and on flat
+// ones (every sample in one histogram bin).
+TEST(SceneCut, FastSignatureMatchesReference) {
+  uint32_t state = 12345;
+  auto next = [&] {
+    state = state * 1664525u + 1013904223u;
+    return static_cast<uint8_t>(state >> 24);
+  };
+  for (const auto& [w, h] : {std::pair{32, 32}, std::pair{33, 35}, std::pair{130, 67}, std::pair{641, 361},
+                             std::pair{1920, 1080}}) {
+    for (bool flat : {false, true}) {
+      Image420 img;
+      img.allocate(w, h);
+      for (int p = 0; p < Image420::kPlanes; ++p)
+        for (int y = 0; y < img.plane_height(p); ++y)
+          for (int x = 0; x < img.plane_width(p); ++x) img.row(p, y)[x] = flat ? 200 : next();
+      SceneCutDetector::Signature fast, ref;
+      SceneCutDetector::compute(img, &fast);
+      SceneCutDetector::compute_reference(img, &ref);
+      EXPECT_EQ(fast.thumb, ref.thumb) << w << "x" << h;
+      EXPECT_EQ(fast.histogram, ref.histogram) << w << "x" << h;
+      for (int p = 0; p < 3; ++p) EXPECT_EQ(fast.samples[p], ref.samples[p]) << w << "x" << h;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace sr
