@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <utility>
 #include <vector>
 
 namespace sr {
@@ -22,8 +23,22 @@ class Image420 {
   // copy in the frame loop would be an allocation. Moves keep the buffer.
   Image420(const Image420&) = delete;
   Image420& operator=(const Image420&) = delete;
-  Image420(Image420&&) noexcept = default;
-  Image420& operator=(Image420&&) noexcept = default;
+  // A move takes the storage; the source is left empty (no size, no planes,
+  // storage_bytes() 0), as a moved-from vector was.
+  Image420(Image420&& other) noexcept { *this = std::move(other); }
+  Image420& operator=(Image420&& other) noexcept {
+    if (this != &other) {
+      storage_ = std::move(other.storage_);
+      storage_size_ = std::exchange(other.storage_size_, 0);
+      width_ = std::exchange(other.width_, 0);
+      height_ = std::exchange(other.height_, 0);
+      for (int p = 0; p < kPlanes; ++p) {
+        stride_[p] = std::exchange(other.stride_[p], 0);
+        data_[p] = std::exchange(other.data_[p], nullptr);
+      }
+    }
+    return *this;
+  }
 
   static constexpr int kPlanes = 3;
   // Rows start on 64-byte boundaries so vector kernels may load aligned.

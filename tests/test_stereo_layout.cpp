@@ -45,6 +45,36 @@ INSTANTIATE_TEST_SUITE_P(AllLayouts, LayoutRoundTrip,
                          ::testing::Values(StereoLayout::kMono, StereoLayout::kSbs, StereoLayout::kSbsHalf,
                                            StereoLayout::kTab, StereoLayout::kTabHalf));
 
+// The picture type the layouts move around: a move takes the storage and
+// leaves the source empty, and a view owns nothing.
+TEST(Image420, MoveTakesTheStorageAndAViewOwnsNothing) {
+  Image420 a;
+  a.allocate(64, 34);
+  a.fill(40, 50, 60);
+  const std::size_t bytes = a.storage_bytes();
+  EXPECT_EQ(bytes, Image420::storage_bytes_for(64, 34));
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(a.data(0)) % Image420::kAlign, 0u);
+  Image420 b(std::move(a));
+  EXPECT_EQ(b.storage_bytes(), bytes);
+  EXPECT_EQ(b.width(), 64);
+  EXPECT_EQ(b.row(2, 16)[31], 60);
+  EXPECT_EQ(a.storage_bytes(), 0u);  // NOLINT(bugprone-use-after-move): the moved-from state is the test
+  EXPECT_TRUE(a.empty());
+  Image420 view;
+  uint8_t* planes[Image420::kPlanes] = {b.data(0), b.data(1), b.data(2)};
+  const int strides[Image420::kPlanes] = {b.stride(0), b.stride(1), b.stride(2)};
+  view.wrap(64, 34, planes, strides);
+  EXPECT_EQ(view.storage_bytes(), 0u);
+  EXPECT_TRUE(view.same_pixels(b));
+  a = std::move(b);
+  EXPECT_EQ(a.storage_bytes(), bytes);
+  EXPECT_EQ(b.storage_bytes(), 0u);  // NOLINT(bugprone-use-after-move)
+  // An image that was a view allocates storage of its own again.
+  view.allocate(64, 34);
+  EXPECT_EQ(view.storage_bytes(), bytes);
+  EXPECT_NE(view.data(0), a.data(0));
+}
+
 TEST(StereoLayout, SideBySidePlacesLeftEyeOnTheLeft) {
   Image420 left, right, packed;
   left.allocate(64, 48);
