@@ -301,6 +301,25 @@ void box_mean_reference(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
 
 namespace {
 inline int quantile_bin(float v) { return std::clamp(static_cast<int>(v * kQuantileBins), 0, kQuantileBins - 1); }
+
+// The cumulative search shared by the histogram quantiles: the upper edge of
+// the first bin whose running count reaches q * total (integer counts, exact
+// in double).
+void quantiles_of_histogram(const uint32_t* h, int total, const double* q, int nq, float* out) {
+  for (int k = 0; k < nq; ++k) {
+    const double target = q[k] * total;
+    double acc = 0;
+    out[k] = 1.0f;
+    for (int b = 0; b < kQuantileBins; ++b) {
+      acc += h[b];
+      if (acc >= target) {
+        out[k] = static_cast<float>(b + 1) / kQuantileBins;
+        break;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 void histogram_quantiles(const float* values, int count, const double* q, int nq, uint32_t* h, float* out) {
@@ -322,38 +341,14 @@ void histogram_quantiles(const float* values, int count, const double* q, int nq
   for (; i < count; ++i) ++h[quantile_bin(values[i])];
   for (int b = 0; b < kQuantileBins; ++b)
     h[b] += h[kQuantileBins + b] + h[2 * kQuantileBins + b] + h[3 * kQuantileBins + b];
-  for (int k = 0; k < nq; ++k) {
-    const double target = q[k] * count;
-    double acc = 0;
-    out[k] = 1.0f;
-    for (int b = 0; b < kQuantileBins; ++b) {
-      acc += h[b];
-      if (acc >= target) {
-        out[k] = static_cast<float>(b + 1) / kQuantileBins;
-        break;
-      }
-    }
-  }
+  quantiles_of_histogram(h, count, q, nq, out);
 }
 
 void weighted_histogram_quantiles(const float* values, const uint32_t* weights, int count, int total, const double* q,
                                   int nq, uint32_t* h, float* out) {
   std::fill(h, h + kQuantileBins, 0u);
   for (int i = 0; i < count; ++i) h[quantile_bin(values[i])] += weights[i];
-  // The cumulative search of histogram_quantiles (integer counts, exact in
-  // double either way).
-  for (int k = 0; k < nq; ++k) {
-    const double target = q[k] * total;
-    double acc = 0;
-    out[k] = 1.0f;
-    for (int b = 0; b < kQuantileBins; ++b) {
-      acc += h[b];
-      if (acc >= target) {
-        out[k] = static_cast<float>(b + 1) / kQuantileBins;
-        break;
-      }
-    }
-  }
+  quantiles_of_histogram(h, total, q, nq, out);
 }
 
 float histogram_quantile_reference(const float* values, int count, double q) {
