@@ -1,4 +1,5 @@
 // The C interface (stereoretarget.h) over the Retargeter.
+#include <algorithm>
 #include <cstring>
 #include <exception>
 #include <new>
@@ -10,6 +11,7 @@
 struct sr_context {
   sr::Retargeter retargeter;
   std::string error;
+  bool warp = false;  // the method analyses the frames (sr_frame_significance)
 };
 
 namespace {
@@ -174,6 +176,7 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
     delete ctx;
     return to_code(s);
   }
+  ctx->warp = sr::is_warp_method(rs.method);
   *out = ctx;
   return SR_OK;
 }
@@ -263,6 +266,29 @@ int sr_frame_mesh(const sr_context* ctx, int output_eye, sr_mesh* mesh) {
   mesh->crop_width = m.crop.width;
   mesh->crop_height = m.crop.height;
   return SR_OK;
+}
+
+int sr_frame_significance(sr_context* ctx, int output_eye, float* out, int count) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] {
+    // The baselines never run the analysis: a status of its own, so a caller
+    // (the warp export) can tell "nothing to give" from a mistake.
+    if (!ctx->warp) {
+      ctx->error = "the method has no significance (only floating and fixed analyse the frames)";
+      return SR_ENODATA;
+    }
+    const sr::OutputGeometry& g = ctx->retargeter.output_geometry();
+    if (output_eye < 0 || output_eye >= g.eyes)
+      return fail(ctx, sr::invalid_argument("sr_frame_significance: output eye " + std::to_string(output_eye) +
+                                            " of an output of " + std::to_string(g.eyes) + " eye(s)"));
+    const std::vector<float>* q = ctx->retargeter.significance(output_eye);
+    if (!q) return fail(ctx, sr::Status::again());
+    if (!out || count != static_cast<int>(q->size()))
+      return fail(ctx, sr::invalid_argument("sr_frame_significance: count must be cols * rows = " +
+                                            std::to_string(q->size()) + ", got " + std::to_string(count)));
+    std::copy(q->begin(), q->end(), out);
+    return SR_OK;
+  });
 }
 
 int sr_source_picture(const sr_context* ctx, sr_picture* out) {

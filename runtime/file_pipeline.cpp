@@ -241,12 +241,15 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   } sink_guard{&sink};
   Size display_wanted = cl.aspect_from_display ? sink->drawable_size() : Size{};
   WarpExporter exporter;
+  bool export_significance = false;  // the method has one (floating, fixed)
   if (!cl.export_warp.empty())
   {
     sr_mesh grid{};
     SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, 0, &grid)));
     SR_RETURN_IF_ERROR(exporter.open(cl.export_warp, cl.method, source_eye.display, geometry.eye_display, grid.cols,
                                      grid.rows, geometry.info.eyes));
+    // Before the first frame: SR_EAGAIN for a method that analyses, SR_ENODATA for a baseline.
+    export_significance = sr_frame_significance(ctx, 0, nullptr, 0) != SR_ENODATA;
   }
   FrameRecorder recorder;
   FrameVerifier verifier;
@@ -351,8 +354,14 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         sr_mesh meshes[2];
         SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, 0, &meshes[0])));
         SR_RETURN_IF_ERROR(context.status(sr_frame_mesh(ctx, geometry.info.eyes - 1, &meshes[1])));
-        SR_RETURN_IF_ERROR(
-            exporter.write_frame(frames_out, pts, meshes, geometry.info.eye_source, geometry.info.eyes));
+        const float* significance[2] = {nullptr, nullptr};
+        for (int e = 0; e < geometry.info.eyes && export_significance; ++e) {
+          SR_RETURN_IF_ERROR(
+              context.status(sr_frame_significance(ctx, e, exporter.significance_buffer(e), exporter.quads())));
+          significance[e] = exporter.significance_buffer(e);
+        }
+        SR_RETURN_IF_ERROR(exporter.write_frame(frames_out, pts, meshes, geometry.info.eye_source, geometry.info.eyes,
+                                                significance));
       }
       const double video_end_seconds = pts * video_tb + frame_seconds;
       SR_RETURN_IF_ERROR(copy_audio(video_end_seconds + sink->audio_lead_seconds()));

@@ -138,6 +138,8 @@ Status Retargeter::open(const RetargetSettings& settings) {
       }
     }
   for (int e = 0; e < 2; ++e) baseline_meshes_[e].allocate(cols, rows);
+  for (std::vector<float>& q : last_significance_) q.assign(warp ? grid.quad_count() : 0, 0.1f);
+  significance_pulled_ = false;
   SR_RETURN_IF_ERROR(open_output_images());
   for (int e = 0; e < 2; ++e) last_meshes_[e] = &baseline_meshes_[0];
   reset();
@@ -485,6 +487,9 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
     const int source = geometry_.eye_source[e];
     if (warp) {
       last_meshes_[e] = &slot.mesh[source];
+      const std::vector<float>& q = slot.significance[source].quad_significance;
+      std::copy(q.begin(), q.end(), last_significance_[e].begin());  // same size: both from grid_spec()
+      significance_pulled_ = true;
     } else {
       make_baseline_mesh(settings_.method, settings_.source_eye.display, geometry_.eye.display, &baseline_meshes_[e]);
       last_meshes_[e] = &baseline_meshes_[e];

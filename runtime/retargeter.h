@@ -149,6 +149,15 @@ class Retargeter {
   // The meshes of the frame last pulled, per output eye.
   const WarpMesh& mesh(int output_eye) const { return *last_meshes_[output_eye]; }
 
+  // The enhanced significance w (Eq. 1) per quad of the source eye behind
+  // output eye `output_eye` of the frame last pulled, row-major. A copy made
+  // at pull(): the slot's own is rewritten by the analysis as soon as the
+  // slot is reused, which may be before the next pull. nullptr for the
+  // baselines (no analysis) and before the first pull.
+  const std::vector<float>* significance(int output_eye) const {
+    return significance_pulled_ && output_eye < geometry_.eyes ? &last_significance_[output_eye] : nullptr;
+  }
+
   // The source eye behind the frame last pulled (output eye 0's source); valid
   // until the next input_slot(). The display's "original" toggle shows it.
   const Image420* pulled_source() const { return last_source_; }
@@ -224,6 +233,9 @@ class Retargeter {
   int64_t frame_index_ = 0;
   const WarpMesh* last_meshes_[2] = {nullptr, nullptr};
   const Image420* last_source_ = nullptr;
+  // significance(): sized at open() (quad_count() for a warp method).
+  std::vector<float> last_significance_[2];
+  bool significance_pulled_ = false;
   // Target changes: inputs are committed under generation_, the output is
   // rendered with geometry_ of geometry_generation_.
   bool change_pending_ = false;

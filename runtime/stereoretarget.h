@@ -43,6 +43,7 @@ extern "C" {
 #define SR_EINVAL (-1)  /* bad settings or picture; sr_error_message() says which */
 #define SR_ENOMEM (-2)
 #define SR_EINTERNAL (-3)
+#define SR_ENODATA (-4) /* the method has no such data (sr_frame_significance of a baseline method) */
 
 typedef struct sr_context sr_context;
 
@@ -161,6 +162,15 @@ SR_API int sr_receive_frame(sr_context *ctx, sr_picture *out);
  * every method is a mesh; before the first frame, its grid is still right).
  * Valid until the next receive. */
 SR_API int sr_frame_mesh(const sr_context *ctx, int output_eye, sr_mesh *mesh);
+/* The significance the warp protects in the frame last received, for output
+ * eye 0 or 1: the enhanced significance w in [0.1, 1] (Eq. 1 of the paper;
+ * 0.1 is the floor of content no object claims) of each quad of the source
+ * eye that output eye shows, row-major (quad (c, r) at r * cols + c, the
+ * cols x rows of sr_frame_mesh). Copies `count` = cols * rows floats to out.
+ * Only the warp methods (floating, fixed) analyse frames: SR_ENODATA for the
+ * baselines; SR_EAGAIN before the first frame; SR_EINVAL for a wrong count
+ * or an output eye the output does not have. Never allocates. */
+SR_API int sr_frame_significance(sr_context *ctx, int output_eye, float *out, int count);
 /* The source eye behind the frame last received (output eye 0's), as the
  * context holds it; valid until the next sr_input_pictures / sr_send_frame. */
 SR_API int sr_source_picture(const sr_context *ctx, sr_picture *out);

@@ -1,6 +1,7 @@
 #include "runtime/warp_export.h"
 
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 
 namespace sr {
@@ -15,6 +16,7 @@ WarpExporter::~WarpExporter() {
 Status WarpExporter::open(const std::string& path, const std::string& method, Size source_eye, Size output_eye,
                           int cols, int rows, int eyes) {
   path_ = path;
+  for (std::vector<float>& q : significance_) q.assign(static_cast<std::size_t>(cols) * rows, 0.0f);
   partial_ = path + ".partial";
   file_ = std::fopen(partial_.c_str(), "w");
   if (!file_) return io_error("cannot write '" + path + "': " + std::strerror(errno));
@@ -37,10 +39,26 @@ void write_points(std::FILE* f, const sr_vertex* points, std::size_t count) {
                  static_cast<double>(points[i].y));
   std::fputc(']', f);
 }
+// The shortest of 6..9 significant digits that restores the float exactly
+// (9 always does): the floor 0.1f prints as 0.1, not 0.100000001.
+void write_values(std::FILE* f, const float* values, std::size_t count) {
+  std::fputc('[', f);
+  char text[32];
+  for (std::size_t i = 0; i < count; ++i) {
+    const double v = values[i];
+    for (int digits = 6; digits <= 9; ++digits) {
+      std::snprintf(text, sizeof(text), "%.*g", digits, v);
+      if (digits == 9 || std::strtof(text, nullptr) == values[i]) break;
+    }
+    if (i) std::fputc(',', f);
+    std::fputs(text, f);
+  }
+  std::fputc(']', f);
+}
 }  // namespace
 
 Status WarpExporter::write_frame(int64_t frame, int64_t pts, const sr_mesh* meshes, const int* source_eye,
-                                 int eyes) {
+                                 int eyes, const float* const* significance) {
   std::fprintf(file_, "{\"frame\":%lld,\"pts\":%lld,\"eyes\":[", static_cast<long long>(frame),
                static_cast<long long>(pts));
   for (int e = 0; e < eyes; ++e) {
@@ -52,6 +70,10 @@ Status WarpExporter::write_frame(int64_t frame, int64_t pts, const sr_mesh* mesh
     write_points(file_, m.source, vertices);
     std::fputs(",\"output\":", file_);
     write_points(file_, m.output, vertices);
+    if (significance && significance[e]) {
+      std::fputs(",\"significance\":", file_);
+      write_values(file_, significance[e], static_cast<std::size_t>(m.cols) * m.rows);
+    }
     std::fputc('}', file_);
   }
   std::fputs("]}\n", file_);

@@ -219,6 +219,98 @@ TEST(CApi, FloatingWithWindowSettingsAndTheNoCopyInputGiveTheSameBits) {
   EXPECT_FALSE(run_frames(s, 20, true) == a);
 }
 
+// sr_frame_significance: the emitted frame's significance, per output eye,
+// in [0.1, 1], kept as it was until the next receive even though the slot
+// it came from is refilled (and analysed) by the sends in between.
+TEST(CApi, TheSignificanceOfTheFrameReceivedStaysUntilTheNextReceive) {
+  for (int threads : {1, 2}) {
+    sr_settings s = settings_for(128, 72, "floating");
+    s.window = 8;
+    s.stride = 4;
+    s.grid_cols = 8;
+    s.grid_rows = 4;
+    s.threads = threads;
+    sr_context* ctx = nullptr;
+    ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+    std::vector<float> held[2], now(32, -1.0f);
+    EXPECT_EQ(sr_frame_significance(ctx, 0, now.data(), 32), SR_EAGAIN);  // nothing received yet
+    int checked = 0, received = 0;
+    bool varies = false, significant = false;
+    std::vector<float> first;
+    auto receive = [&] {
+      sr_picture out{};
+      const int rc = sr_receive_frame(ctx, &out);
+      if (rc != SR_OK) return rc;
+      ++received;
+      for (int e = 0; e < 2; ++e) {
+        held[e].assign(32, -1.0f);
+        EXPECT_EQ(sr_frame_significance(ctx, e, held[e].data(), 32), SR_OK) << sr_error_message(ctx);
+        for (float v : held[e]) {
+          EXPECT_GE(v, 0.1f);
+          EXPECT_LE(v, 1.0f);
+          significant = significant || v > 0.1f;
+        }
+      }
+      if (first.empty()) first = held[0];
+      varies = varies || held[0] != first;
+      return rc;
+    };
+    for (int i = 0; i < 30; ++i) {
+      Picture left(128, 72, 0, i), right(128, 72, 0, i);
+      paint(left.pic, 2 * i, 230);
+      paint(right.pic, 2 * i + 3, 230);
+      int rc;
+      while ((rc = sr_send_frame(ctx, &left.pic, &right.pic)) == SR_EAGAIN) {
+        if (received > 0)
+          for (int e = 0; e < 2; ++e) {
+            ASSERT_EQ(sr_frame_significance(ctx, e, now.data(), 32), SR_OK);
+            EXPECT_EQ(now, held[e]) << "threads " << threads << ", eye " << e << ", after frame " << received;
+            ++checked;
+          }
+        ASSERT_EQ(receive(), SR_OK) << sr_error_message(ctx);
+      }
+      ASSERT_EQ(rc, SR_OK) << sr_error_message(ctx);
+    }
+    ASSERT_EQ(sr_flush(ctx), SR_OK);
+    while (receive() == SR_OK) {
+    }
+    EXPECT_EQ(received, 30);
+    EXPECT_GT(checked, 10);
+    EXPECT_TRUE(significant);  // the square is found
+    EXPECT_TRUE(varies);       // and it moves: a stale copy would show
+    EXPECT_EQ(sr_frame_significance(ctx, 0, now.data(), 31), SR_EINVAL);
+    EXPECT_STREQ(sr_error_message(ctx), "sr_frame_significance: count must be cols * rows = 32, got 31");
+    EXPECT_EQ(sr_frame_significance(ctx, 0, nullptr, 32), SR_EINVAL);
+    EXPECT_EQ(sr_frame_significance(ctx, 2, now.data(), 32), SR_EINVAL);
+    EXPECT_EQ(sr_frame_significance(ctx, -1, now.data(), 32), SR_EINVAL);
+    sr_close(&ctx);
+  }
+  EXPECT_EQ(sr_frame_significance(nullptr, 0, nullptr, 0), SR_EINVAL);
+}
+
+// The baselines run no analysis: SR_ENODATA, before and after a frame, with a
+// message, and the buffer untouched.
+TEST(CApi, ABaselineHasNoSignificance) {
+  for (const char* method : {"linear", "crop", "letterbox", "nonlinear", "widezoom"}) {
+    const sr_settings s = settings_for(128, 72, method);
+    sr_context* ctx = nullptr;
+    ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+    sr_mesh mesh{};
+    ASSERT_EQ(sr_frame_mesh(ctx, 0, &mesh), SR_OK);
+    const int quads = mesh.cols * mesh.rows;
+    std::vector<float> out(static_cast<std::size_t>(quads), -1.0f);
+    EXPECT_EQ(sr_frame_significance(ctx, 0, out.data(), quads), SR_ENODATA) << method;
+    Picture left(128, 72, 50, 0), right(128, 72, 60, 0);
+    ASSERT_EQ(sr_send_frame(ctx, &left.pic, &right.pic), SR_OK);
+    sr_picture pic{};
+    ASSERT_EQ(sr_receive_frame(ctx, &pic), SR_OK);
+    EXPECT_EQ(sr_frame_significance(ctx, 0, out.data(), quads), SR_ENODATA) << method;
+    EXPECT_STREQ(sr_error_message(ctx), "the method has no significance (only floating and fixed analyse the frames)");
+    EXPECT_EQ(out, std::vector<float>(static_cast<std::size_t>(quads), -1.0f));
+    sr_close(&ctx);
+  }
+}
+
 TEST(CApi, LatencyOutputInfoAndMeshDescribeTheRun) {
   sr_settings s = settings_for(128, 72, "floating");
   s.window = 12;

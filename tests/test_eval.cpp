@@ -3,13 +3,16 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 
 #include <nlohmann/json.hpp>
 
 #include "runtime/methods.h"
+#include "runtime/warp_export.h"
 #include "tests/test_support.h"
 #include "tools/eval/features.h"
 #include "tools/eval/metrics.h"
+#include "tools/sample/truth.h"
 
 namespace sr::eval {
 namespace {
@@ -164,6 +167,212 @@ TEST(Eval, BlockMatcherFindsADisparity) {
   EXPECT_NEAR(q.y, 50.5, 1e-12);
 }
 
+// Writes one frame of `m` for both eyes with the export's own writer, with
+// `significance` (cols*rows) on both eyes, and reads it back.
+WarpFile export_and_load(const std::string& path, const WarpMesh& m, Size src, Size out,
+                         const std::vector<float>& significance) {
+  WarpExporter ex;
+  EXPECT_TRUE(ex.open(path, "test", src, out, m.cols, m.rows, 2).is_ok());
+  sr_mesh meshes[2];
+  for (sr_mesh& s : meshes) {
+    s.cols = m.cols;
+    s.rows = m.rows;
+    s.source = reinterpret_cast<const sr_vertex*>(m.source.data());
+    s.output = reinterpret_cast<const sr_vertex*>(m.output.data());
+    s.crop_x = m.crop.x;
+    s.crop_y = m.crop.y;
+    s.crop_width = m.crop.width;
+    s.crop_height = m.crop.height;
+  }
+  const int source_eye[2] = {0, 1};
+  const float* sig[2] = {significance.data(), significance.data()};
+  EXPECT_TRUE(ex.write_frame(0, 0, meshes, source_eye, 2, sig).is_ok());
+  EXPECT_TRUE(ex.close().is_ok());
+  WarpFile wf;
+  const Status st = load_warp_file(path, &wf);
+  EXPECT_TRUE(st.is_ok()) << st.message();
+  return wf;
+}
+
+// One quad (column 3, row 9 of 32x18 at 640x360: x in [60, 80)) at w = 1,
+// the rest at the floor 0.1.
+std::vector<float> one_significant_quad() {
+  std::vector<float> q(32 * 18, 0.1f);
+  q[9 * 32 + 3] = 1.0f;
+  return q;
+}
+
+TEST(Eval, SignificanceWeightsFollowTheQuads) {
+  std::vector<float> q = one_significant_quad();
+  q[0] = 0.55f;  // (0.55 - 0.1) / 0.9 = 0.5
+  const std::vector<float> w = significance_weights(q, 32, 18, {640, 360});
+  ASSERT_EQ(w.size(), 640u * 360u);
+  double total = 0;
+  for (float v : w) total += v;
+  EXPECT_NEAR(total, 20 * 20 * 1.0 + 20 * 20 * 0.5, 1e-3);  // 20x20 pixels per quad
+  EXPECT_EQ(w[180 * 640 + 60], 1.0f);   // row 9 spans y in [180, 200)
+  EXPECT_EQ(w[199 * 640 + 79], 1.0f);
+  EXPECT_EQ(w[180 * 640 + 80], 0.0f);   // the floor weighs nothing
+  EXPECT_EQ(w[179 * 640 + 60], 0.0f);
+  EXPECT_NEAR(w[0], 0.5f, 1e-6);
+  // Every quad at the floor: a degenerate significance, no weight at all.
+  EXPECT_TRUE(significance_weights(std::vector<float>(32 * 18, 0.1f), 32, 18, {640, 360}).empty());
+  // A wrong count is no significance either.
+  EXPECT_TRUE(significance_weights(q, 32, 17, {640, 360}).empty());
+}
+
+TEST(Eval, ExportedSignificanceUnderACropCuttingItsQuadInHalfKeepsHalf) {
+  // Crop 640 -> 500 at the centre: the crop's left edge is x = 70, the middle
+  // of the significant quad [60, 80).
+  const Size src{640, 360}, out{500, 360};
+  WarpMesh m;
+  m.allocate(32, 18);
+  make_baseline_mesh(Method::kCrop, src, out, &m);
+  ASSERT_EQ(m.crop.x, 70.0f);
+  const WarpFile wf = export_and_load(test::scratch_dir() + "/crop.warp.jsonl", m, src, out, one_significant_quad());
+  ASSERT_EQ(wf.frames.size(), 1u);
+  const std::vector<float>* q = wf.frames[0].significance_for_source(1);
+  ASSERT_NE(q, nullptr);
+  EXPECT_EQ(*q, one_significant_quad());  // floats restored exactly
+  SalientAccumulator acc;
+  accumulate_salient(*wf.frames[0].eye_for_source(1), src, significance_weights(*q, 32, 18, src), &acc);
+  EXPECT_EQ(acc.weight, 400.0);
+  EXPECT_EQ(*acc.salient_kept(), 0.5);  // x = 70 .. 79 of 60 .. 79
+  EXPECT_NEAR(*acc.shape_distortion(), 0.0, 1e-6);
+}
+
+TEST(Eval, ExportedSignificanceUnderAUniformSqueezeHasShapeAQuarter) {
+  const Size src{640, 360}, out{480, 360};
+  WarpMesh m;
+  m.allocate(32, 18);
+  make_baseline_mesh(Method::kLinear, src, out, &m);
+  const WarpFile wf = export_and_load(test::scratch_dir() + "/linear.warp.jsonl", m, src, out, one_significant_quad());
+  const std::vector<float>* q = wf.frames[0].significance_for_source(0);
+  ASSERT_NE(q, nullptr);
+  SalientAccumulator acc;
+  accumulate_salient(*wf.frames[0].eye_for_source(0), src, significance_weights(*q, 32, 18, src), &acc);
+  EXPECT_NEAR(*acc.shape_distortion(), 0.25, 1e-6);  // x by 0.75, y by 1
+  EXPECT_EQ(*acc.salient_kept(), 1.0);
+}
+
+TEST(Eval, TheSignificanceKeyIsOptionalAndChecked) {
+  const std::string dir = test::scratch_dir();
+  const std::string head =
+      "{\"format\":\"stereoretarget-warp\",\"version\":1,\"method\":\"x\",\"source_eye\":[64,36],"
+      "\"output_eye\":[48,36],\"grid\":[1,1],\"eyes\":1}\n";
+  const std::string eye = "{\"eye\":\"left\",\"source_eye\":0,\"crop\":[0,0,48,36],\"source\":[0,0,64,0,0,36,64,36],"
+                          "\"output\":[0,0,48,0,0,36,48,36]";
+  test::write_text(dir + "/none.jsonl", head + "{\"frame\":0,\"pts\":0,\"eyes\":[" + eye + "}]}\n");
+  WarpFile wf;
+  ASSERT_TRUE(load_warp_file(dir + "/none.jsonl", &wf).is_ok());
+  EXPECT_EQ(wf.frames[0].significance_for_source(0), nullptr);
+  test::write_text(dir + "/one.jsonl", head + "{\"frame\":0,\"pts\":0,\"eyes\":[" + eye + ",\"significance\":[0.7]}]}\n");
+  ASSERT_TRUE(load_warp_file(dir + "/one.jsonl", &wf).is_ok());
+  ASSERT_NE(wf.frames[0].significance_for_source(0), nullptr);
+  EXPECT_EQ(*wf.frames[0].significance_for_source(0), std::vector<float>{0.7f});
+  test::write_text(dir + "/two.jsonl",
+                   head + "{\"frame\":0,\"pts\":0,\"eyes\":[" + eye + ",\"significance\":[0.7,0.2]}]}\n");
+  EXPECT_FALSE(load_warp_file(dir + "/two.jsonl", &wf).is_ok());
+}
+
+// The significance reaches the export through the C interface: the floating
+// run's values are in [0.1, 1] and higher on the truth foreground than on the
+// background; a baseline writes no significance.
+TEST(Eval, FloatingExportsASignificanceThatFindsTheForeground) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = dir + "/clip.y4m", truth_path = dir + "/truth.json";
+  ASSERT_EQ(test::run(test::bin("stereoretarget-sample") + " -o " + clip + " --size 320x180 --frames 16 --truth " +
+                      truth_path)
+                .exit_code,
+            0);
+  for (const char* method : {"floating", "linear"}) {
+    const test::CommandResult r =
+        test::run(test::bin("stereoretarget") + " -i " + clip + " --in-layout sbs --aspect 4:3 --method " + method +
+                  " --quiet -o - --export-warp " + dir + "/" + method + ".jsonl > /dev/null");
+    ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  }
+  WarpFile linear;
+  ASSERT_TRUE(load_warp_file(dir + "/linear.jsonl", &linear).is_ok());
+  ASSERT_EQ(linear.frames.size(), 16u);
+  for (const WarpFrame& f : linear.frames) EXPECT_EQ(f.significance_for_source(0), nullptr);
+
+  sample::TruthFile truth;
+  ASSERT_TRUE(sample::load_truth(truth_path, &truth).is_ok());
+  WarpFile floating;
+  ASSERT_TRUE(load_warp_file(dir + "/floating.jsonl", &floating).is_ok());
+  ASSERT_EQ(floating.frames.size(), 16u);
+  const Size eye = truth.eye_size;
+  double fg = 0, bg = 0;
+  int64_t n_fg = 0, n_bg = 0;
+  for (const WarpFrame& f : floating.frames)
+    for (int e = 0; e < 2; ++e) {
+      const std::vector<float>* q = f.significance_for_source(e);
+      ASSERT_NE(q, nullptr);
+      const WarpMesh& m = *f.eye_for_source(e);
+      ASSERT_EQ(q->size(), static_cast<std::size_t>(m.cols) * m.rows);
+      for (float v : *q) {
+        EXPECT_GE(v, 0.1f);
+        EXPECT_LE(v, 1.0f);
+      }
+      // Per pixel of the truth: its quad's w, on the foreground or not.
+      std::vector<uint8_t> mask(static_cast<std::size_t>(eye.width) * eye.height, 0);
+      for (const sample::EyeObject& o : truth.per_frame[static_cast<std::size_t>(f.frame)].eyes[e].objects)
+        for (const sample::MaskRun& run : o.runs)
+          for (int x = run.x; x < run.x + run.length; ++x) mask[static_cast<std::size_t>(run.y) * eye.width + x] = 1;
+      for (int y = 0; y < eye.height; ++y)
+        for (int x = 0; x < eye.width; ++x) {
+          const int c = (2 * x + 1) * m.cols / (2 * eye.width), r = (2 * y + 1) * m.rows / (2 * eye.height);
+          const double w = (*q)[static_cast<std::size_t>(r) * m.cols + c];
+          if (mask[static_cast<std::size_t>(y) * eye.width + x]) fg += w, ++n_fg;
+          else bg += w, ++n_bg;
+        }
+    }
+  ASSERT_GT(n_fg, 0);
+  ASSERT_GT(n_bg, 0);
+  EXPECT_GT(fg / n_fg, bg / n_bg + 0.1) << "foreground " << fg / n_fg << ", background " << bg / n_bg;
+}
+
+// Without truth the measure is taken on the floating run's
+// significance (run even when --methods leaves floating out), the texture
+// proxy beside it under its own keys.
+TEST(Eval, WithoutTruthSalientIsTheSignificanceAndTheTextureStays) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = dir + "/clip.y4m";
+  ASSERT_EQ(test::run(test::bin("stereoretarget-sample") + " -o " + clip + " --size 320x180 --frames 24 --truth " + dir +
+                      "/unused-truth.json")
+                .exit_code,
+            0);
+  const test::CommandResult r = test::run(test::bin("stereoretarget-eval") + " -i " + clip +
+                                          " --in-layout sbs --aspect 4:3 --methods linear,crop --json " + dir +
+                                          "/out.json --markdown " + dir + "/out.md");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const nlohmann::json j = nlohmann::json::parse(test::read_file(dir + "/out.json"));
+  EXPECT_EQ(j["salient_from"], "floating significance");
+  EXPECT_FALSE(j["methods"].contains("floating"));
+  // Frames 0, 10, 20, both eyes.
+  EXPECT_EQ(j["significance_eye_frames"]["used"].get<int>() + j["significance_eye_frames"]["degenerate"].get<int>(), 6);
+  EXPECT_GT(j["significance_eye_frames"]["used"].get<int>(), 0);
+  const nlohmann::json& lin = j["methods"]["linear"];
+  EXPECT_NEAR(lin["shape_distortion"].get<double>(), 0.25, 1e-4);
+  EXPECT_NEAR(lin["shape_distortion_texture"].get<double>(), 0.25, 1e-4);
+  EXPECT_EQ(lin["salient_kept"].get<double>(), 1.0);
+  EXPECT_EQ(lin["salient_kept_texture"].get<double>(), 1.0);
+  const nlohmann::json& crop = j["methods"]["crop"];
+  EXPECT_LT(crop["salient_kept"].get<double>(), 1.0);
+  EXPECT_LT(crop["salient_kept_texture"].get<double>(), 1.0);
+  EXPECT_NE(crop["salient_kept"].get<double>(), crop["salient_kept_texture"].get<double>());
+  const std::string md = test::read_file(dir + "/out.md");
+  EXPECT_NE(md.find("salient from floating significance"), std::string::npos);
+  EXPECT_NE(md.find("kept (texture)"), std::string::npos);
+  // --summarize carries both.
+  ASSERT_EQ(test::run(test::bin("stereoretarget-eval") + " --summarize " + dir + "/sum.md " + dir + "/out.json")
+                .exit_code,
+            0);
+  const std::string sum = test::read_file(dir + "/sum.md");
+  EXPECT_NE(sum.find("| linear | 0.9"), std::string::npos) << sum;
+  EXPECT_NE(sum.find("| 0.250 | 1.000 | 0.250 | 1.000 |"), std::string::npos) << sum;
+}
+
 TEST(Eval, EndToEndAllMethods) {
   const std::string dir = test::scratch_dir();
   const std::string clip = dir + "/clip.y4m", truth = dir + "/truth.json";
@@ -177,12 +386,19 @@ TEST(Eval, EndToEndAllMethods) {
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const nlohmann::json j = nlohmann::json::parse(test::read_file(dir + "/out.json"));
   EXPECT_EQ(j["clip"], "clip");
+  EXPECT_EQ(j["salient_from"], "truth");
+  EXPECT_FALSE(j.contains("significance_eye_frames"));
   for (const char* m : {"floating", "fixed", "linear", "crop", "letterbox", "nonlinear", "widezoom"}) {
     ASSERT_TRUE(j["methods"].contains(m)) << m;
     for (const char* k : {"ccef_t", "ccef_d", "shape_distortion", "salient_kept", "vertical_disparity_max",
                           "vertical_disparity_mean", "jitter", "uncovered_pixels"}) {
       ASSERT_TRUE(j["methods"][m].contains(k)) << m << " " << k;
       EXPECT_TRUE(j["methods"][m][k].is_number()) << m << " " << k;
+    }
+    // With truth the texture proxy is not measured: its keys are null.
+    for (const char* k : {"shape_distortion_texture", "salient_kept_texture"}) {
+      ASSERT_TRUE(j["methods"][m].contains(k)) << m << " " << k;
+      EXPECT_TRUE(j["methods"][m][k].is_null()) << m << " " << k;
     }
     if (std::string(m) != "letterbox") {
       EXPECT_EQ(j["methods"][m]["uncovered_pixels"], 0) << m;

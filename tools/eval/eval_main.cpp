@@ -38,8 +38,16 @@ namespace sr::eval {
 namespace {
 
 const char* const kAllMethods = "floating,fixed,linear,crop,letterbox,nonlinear,widezoom";
-const char* const kMetricKeys[] = {"ccef_t", "ccef_d", "shape_distortion", "salient_kept", "vertical_disparity_max",
-                                   "vertical_disparity_mean", "jitter", "uncovered_pixels"};
+const char* const kMetricKeys[] = {"ccef_t",
+                                   "ccef_d",
+                                   "shape_distortion",
+                                   "salient_kept",
+                                   "shape_distortion_texture",
+                                   "salient_kept_texture",
+                                   "vertical_disparity_max",
+                                   "vertical_disparity_mean",
+                                   "jitter",
+                                   "uncovered_pixels"};
 
 struct Options {
   std::vector<std::string> inputs;
@@ -141,7 +149,14 @@ struct SourceMeasure {
   bool from_truth = false;
   std::vector<SourceTrajectory> trajectories;
   std::vector<SourceCorrespondence> correspondences;
+  // With truth: the foreground masks (salient_kept, shape_distortion).
+  // Without: the texture proxy (salient_kept_texture, ...texture).
   std::vector<SalientFrame> salient;
+  // Without truth: the floating run's significance as weights, on the eye
+  // frames of `salient` whose significance is not all at the floor
+  // (salient_kept, shape_distortion); the others are counted, and skipped.
+  std::vector<SalientFrame> significance;
+  int significance_degenerate = 0;
 };
 
 SourceMeasure measure_truth(const sample::TruthFile& t) {
@@ -366,9 +381,16 @@ Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t unco
     triangle_jacobian(*ml, locate_triangle(*ml, c.left), j);
     cs.push_back(Correspondence{c.left, c.right, *l, *rr, j[3]});
   }
-  SalientAccumulator acc;
-  for (const SalientFrame& s : sm.salient)
-    if (const WarpMesh* m = mesh_at(s.frame, s.eye)) accumulate_salient(*m, sm.eye, s.weights, &acc);
+  // The salient set: the truth foreground, else our significance;
+  // the texture proxy stays beside it as an independent check.
+  auto salient = [&](const std::vector<SalientFrame>& frames) {
+    SalientAccumulator acc;
+    for (const SalientFrame& s : frames)
+      if (const WarpMesh* m = mesh_at(s.frame, s.eye)) accumulate_salient(*m, sm.eye, s.weights, &acc);
+    return acc;
+  };
+  const SalientAccumulator acc = salient(sm.from_truth ? sm.salient : sm.significance);
+  const SalientAccumulator texture = sm.from_truth ? SalientAccumulator{} : salient(sm.salient);
   const VerticalDisparity vd = vertical_disparity(cs, sy);
   json& j = r->metrics;
   j = json::object();
@@ -376,6 +398,8 @@ Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t unco
   j["ccef_d"] = num(ccef_d(cs));
   j["shape_distortion"] = num(acc.shape_distortion());
   j["salient_kept"] = num(acc.salient_kept());
+  j["shape_distortion_texture"] = num(texture.shape_distortion());  // null with truth: not measured
+  j["salient_kept_texture"] = num(texture.salient_kept());
   j["vertical_disparity_max"] = cs.empty() ? json(nullptr) : json(vd.max);
   j["vertical_disparity_mean"] = cs.empty() ? json(nullptr) : json(vd.mean);
   j["jitter"] = num(jitter(r->trajectories, sx, sy));
@@ -394,15 +418,21 @@ std::string cell(const json& v, int digits) {
   return b;
 }
 
+// "shape distortion" / "salient kept" are measured on the significance
+// (the truth foreground when given); "(texture)" on the texture proxy.
 std::string table_header() {
-  return "| method | CCef_T | CCef_D | shape distortion | salient kept | vert. disp. max (px) | vert. disp. mean (px) "
-         "| jitter (px) | uncovered px |\n|---|---|---|---|---|---|---|---|---|\n";
+  return "| method | CCef_T | CCef_D | shape distortion | salient kept | shape dist. (texture) | kept (texture) "
+         "| vert. disp. max (px) | vert. disp. mean (px) | jitter (px) | uncovered px |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|\n";
 }
 std::string table_row(const std::string& method, const json& m) {
-  return "| " + method + " | " + cell(m["ccef_t"], 3) + " | " + cell(m["ccef_d"], 3) + " | " +
-         cell(m["shape_distortion"], 3) + " | " + cell(m["salient_kept"], 3) + " | " +
-         cell(m["vertical_disparity_max"], 2) + " | " + cell(m["vertical_disparity_mean"], 3) + " | " +
-         cell(m["jitter"], 3) + " | " + cell(m["uncovered_pixels"], 0) + " |\n";
+  // Results written before the texture keys existed read them as n/a.
+  auto at = [&](const char* key) { return m.contains(key) ? m[key] : json(nullptr); };
+  return "| " + method + " | " + cell(at("ccef_t"), 3) + " | " + cell(at("ccef_d"), 3) + " | " +
+         cell(at("shape_distortion"), 3) + " | " + cell(at("salient_kept"), 3) + " | " +
+         cell(at("shape_distortion_texture"), 3) + " | " + cell(at("salient_kept_texture"), 3) + " | " +
+         cell(at("vertical_disparity_max"), 2) + " | " + cell(at("vertical_disparity_mean"), 3) + " | " +
+         cell(at("jitter"), 3) + " | " + cell(at("uncovered_pixels"), 0) + " |\n";
 }
 
 void write_text(const std::string& path, const std::string& text) {
@@ -510,6 +540,64 @@ void make_plots(const Options& o, const SourceMeasure& sm, const std::map<std::s
   if (!s.is_ok()) std::fprintf(stderr, "stereoretarget-eval: warning: %s\n", s.message().c_str());
 }
 
+// One method through the stereoretarget next to this program: its warp
+// export and --stats-json (and its video, for the plots).
+struct MethodRun {
+  WarpFile warp;
+  json stats;
+  std::string video;
+};
+MethodRun run_method(const Options& o, const std::string& tmp, const std::string& method, bool with_video) {
+  const std::string program = self_dir() + "/stereoretarget";
+  const std::string warp = tmp + "/" + method + ".warp.jsonl", stats = tmp + "/" + method + ".stats.json";
+  MethodRun run;
+  run.video = with_video ? tmp + "/" + method + ".nut" : std::string();
+  std::string cmd = quote(program);
+  for (const std::string& in : o.inputs) cmd += " -i " + quote(in);
+  if (!o.in_layout.empty()) cmd += " --in-layout " + quote(o.in_layout);
+  cmd += o.aspect.empty() ? " --size " + quote(o.size) : " --aspect " + quote(o.aspect);
+  cmd += " --method " + method + " --quiet --export-warp " + quote(warp) + " --stats-json " + quote(stats);
+  cmd += run.video.empty() ? std::string(" -o - > /dev/null") : " -o " + quote(run.video) + " --crf 12";
+  cmd += " 2> " + quote(tmp + "/" + method + ".log");
+  if (std::system(cmd.c_str()) != 0) {
+    std::ifstream log(tmp + "/" + method + ".log");
+    std::stringstream ss;
+    ss << log.rdbuf();
+    fail("method " + method + " failed: " + ss.str());
+  }
+  const Status s = load_warp_file(warp, &run.warp);
+  if (!s.is_ok()) fail(s.message());
+  std::ifstream f(stats);
+  try {
+    f >> run.stats;
+  } catch (const json::exception& e) {
+    fail("cannot read '" + stats + "': " + e.what());
+  }
+  return run;
+}
+
+// The significance of the floating export as weights on the eye frames the
+// texture proxy samples (every 10th of the first 120, both eyes). An eye
+// frame whose quads are all at the floor has no weight: counted and skipped.
+void significance_salient(const WarpFile& wf, SourceMeasure* sm) {
+  sm->significance.clear();
+  sm->significance_degenerate = 0;
+  for (const SalientFrame& t : sm->salient) {
+    if (t.frame >= static_cast<int>(wf.frames.size())) continue;
+    const WarpFrame& f = wf.frames[static_cast<std::size_t>(t.frame)];
+    const WarpMesh* m = f.eye_for_source(t.eye);
+    if (!m) continue;  // a one-eye output (mono source): no such eye, as for the texture proxy
+    const std::vector<float>* q = f.significance_for_source(t.eye);
+    if (!q) fail("the floating export has no significance for frame " + std::to_string(t.frame));
+    std::vector<float> w = significance_weights(*q, m->cols, m->rows, sm->eye);
+    if (w.empty()) {
+      ++sm->significance_degenerate;
+      continue;
+    }
+    sm->significance.push_back(SalientFrame{t.frame, t.eye, std::move(w)});
+  }
+}
+
 int run(const Options& o) {
   SourceMeasure sm;
   if (!o.truth.empty()) {
@@ -524,50 +612,36 @@ int run(const Options& o) {
   char tmpl[] = "/tmp/stereoretarget-eval-XXXXXX";
   if (!mkdtemp(tmpl)) fail("cannot create a temporary folder");
   const std::string tmp = tmpl;
-  const std::string program = self_dir() + "/stereoretarget";
   std::map<std::string, MethodResult> results;
   json doc;
   doc["clip"] = o.name;
   doc["inputs"] = o.inputs;
   doc["target"] = o.aspect.empty() ? o.size : o.aspect;
   doc["features_from"] = sm.from_truth ? "truth" : "klt+block-matching";
+  doc["salient_from"] = sm.from_truth ? "truth" : "floating significance";
   doc["source_eye"] = {sm.eye.width, sm.eye.height};
+  // Without truth the salient set is our own significance: the floating
+  // run's export, read before any method is measured (run for it alone when
+  // --methods leaves floating out).
+  MethodRun floating;
+  const bool floating_listed = std::find(o.methods.begin(), o.methods.end(), "floating") != o.methods.end();
+  if (!sm.from_truth) {
+    floating = run_method(o, tmp, "floating", floating_listed && !o.plots.empty());
+    significance_salient(floating.warp, &sm);
+    doc["significance_eye_frames"] = {{"used", sm.significance.size()},
+                                      {"degenerate", sm.significance_degenerate}};
+  }
   doc["methods"] = json::object();
   for (const std::string& method : o.methods) {
-    const std::string warp = tmp + "/" + method + ".warp.jsonl", stats = tmp + "/" + method + ".stats.json";
-    const std::string video = o.plots.empty() ? std::string() : tmp + "/" + method + ".nut";
-    std::string cmd = quote(program);
-    for (const std::string& in : o.inputs) cmd += " -i " + quote(in);
-    if (!o.in_layout.empty()) cmd += " --in-layout " + quote(o.in_layout);
-    cmd += o.aspect.empty() ? " --size " + quote(o.size) : " --aspect " + quote(o.aspect);
-    cmd += " --method " + method + " --quiet --export-warp " + quote(warp) + " --stats-json " + quote(stats);
-    cmd += video.empty() ? std::string(" -o - > /dev/null") : " -o " + quote(video) + " --crf 12";
-    cmd += " 2> " + quote(tmp + "/" + method + ".log");
-    if (std::system(cmd.c_str()) != 0) {
-      std::ifstream log(tmp + "/" + method + ".log");
-      std::stringstream ss;
-      ss << log.rdbuf();
-      fail("method " + method + " failed: " + ss.str());
-    }
-    WarpFile wf;
-    Status s = load_warp_file(warp, &wf);
-    if (!s.is_ok()) fail(s.message());
-    json st;
-    {
-      std::ifstream f(stats);
-      try {
-        f >> st;
-      } catch (const json::exception& e) {
-        fail("cannot read '" + stats + "': " + e.what());
-      }
-    }
+    MethodRun run = method == "floating" && !sm.from_truth ? std::move(floating)
+                                                           : run_method(o, tmp, method, !o.plots.empty());
     MethodResult& r = results[method];
-    s = evaluate_method(sm, wf, st["render"].value("uncovered_pixels", int64_t{0}), &r);
+    const Status s = evaluate_method(sm, run.warp, run.stats["render"].value("uncovered_pixels", int64_t{0}), &r);
     if (!s.is_ok()) fail(s.message());
-    r.output_video = video;
-    r.output_eye = wf.output_eye;
-    r.output_layout = st["output"].value("layout", "sbs");
-    doc["output_eye"] = {wf.output_eye.width, wf.output_eye.height};
+    r.output_video = run.video;
+    r.output_eye = run.warp.output_eye;
+    r.output_layout = run.stats["output"].value("layout", "sbs");
+    doc["output_eye"] = {run.warp.output_eye.width, run.warp.output_eye.height};
     doc["methods"][method] = r.metrics;
     std::fprintf(stderr, "stereoretarget-eval: %s %s done\n", o.name.c_str(), method.c_str());
   }
@@ -575,7 +649,8 @@ int run(const Options& o) {
   write_text(o.json_out, doc.dump(2) + "\n");
   if (!o.markdown.empty()) {
     std::string md = "### " + o.name + " (" + doc["target"].get<std::string>() + ", features from " +
-                     doc["features_from"].get<std::string>() + ")\n\n" + table_header();
+                     doc["features_from"].get<std::string>() + ", salient from " +
+                     doc["salient_from"].get<std::string>() + ")\n\n" + table_header();
     for (const std::string& method : o.methods) md += table_row(method, doc["methods"][method]);
     write_text(o.markdown, md);
   }

@@ -247,6 +247,38 @@ void accumulate_salient(const WarpMesh& m, Size size, const std::vector<float>& 
     }
 }
 
+std::vector<float> significance_weights(const std::vector<float>& q, int cols, int rows, Size size) {
+  std::vector<float> qw(q.size());
+  bool any = false;
+  for (std::size_t i = 0; i < q.size(); ++i) {
+    // In float, as the analysis writes it: the floor 0.1f gives exactly 0.
+    qw[i] = std::clamp((q[i] - 0.1f) / 0.9f, 0.0f, 1.0f);
+    any = any || qw[i] > 0;
+  }
+  if (!any || cols <= 0 || rows <= 0 || q.size() != static_cast<std::size_t>(cols) * rows) return {};
+  // The quad of a pixel centre: vertex c lies at W c / cols, so the centre
+  // x + 0.5 is in column floor((x + 0.5) cols / W).
+  std::vector<int> qx(static_cast<std::size_t>(size.width)), qy(static_cast<std::size_t>(size.height));
+  for (int x = 0; x < size.width; ++x)
+    qx[static_cast<std::size_t>(x)] =
+        std::min(cols - 1, static_cast<int>(std::floor((x + 0.5) * cols / size.width)));
+  for (int y = 0; y < size.height; ++y)
+    qy[static_cast<std::size_t>(y)] =
+        std::min(rows - 1, static_cast<int>(std::floor((y + 0.5) * rows / size.height)));
+  std::vector<float> w(static_cast<std::size_t>(size.width) * size.height);
+  for (int y = 0; y < size.height; ++y)
+    for (int x = 0; x < size.width; ++x)
+      w[static_cast<std::size_t>(y) * size.width + x] =
+          qw[static_cast<std::size_t>(qy[static_cast<std::size_t>(y)]) * cols + qx[static_cast<std::size_t>(x)]];
+  return w;
+}
+
+const std::vector<float>* WarpFrame::significance_for_source(int source) const {
+  for (std::size_t i = 0; i < eyes.size(); ++i)
+    if (source_eye[i] == source) return i < significance.size() && !significance[i].empty() ? &significance[i] : nullptr;
+  return nullptr;
+}
+
 const WarpMesh* WarpFrame::eye_for_source(int source) const {
   for (std::size_t i = 0; i < eyes.size(); ++i)
     if (source_eye[i] == source) return &eyes[i];
@@ -287,6 +319,16 @@ Status load_warp_file(const std::string& path, WarpFile* out) {
         m.crop = CropWindow{c[0].get<float>(), c[1].get<float>(), c[2].get<int>(), c[3].get<int>()};
         wf.eyes.push_back(std::move(m));
         wf.source_eye.push_back(e.at("source_eye").get<int>());
+        std::vector<float> q;
+        if (e.contains("significance")) {
+          const nlohmann::json& sj = e.at("significance");
+          if (sj.size() != static_cast<std::size_t>(cols) * rows)
+            return invalid_argument("'" + path + "': frame " + std::to_string(wf.frame) +
+                                    " has a significance of " + std::to_string(sj.size()) + " values, not cols*rows");
+          q.reserve(sj.size());
+          for (const nlohmann::json& v : sj) q.push_back(v.get<float>());
+        }
+        wf.significance.push_back(std::move(q));
       }
       out->frames.push_back(std::move(wf));
     }

@@ -99,12 +99,29 @@ struct SalientAccumulator {
 void accumulate_salient(const WarpMesh& mesh, Size source_size, const std::vector<float>& weights,
                         SalientAccumulator* acc);
 
+// The significance the warp protects as per-pixel weights (issue 8: the
+// salient set of `salient_kept` and `shape_distortion` on clips without
+// truth). `quad_significance` is an export's "significance" (cols x rows
+// quads, row-major, w in [0.1, 1], Eq. 1); each pixel of a source eye of
+// `size` (display pixels) takes (w - 0.1) / 0.9 of the quad holding its
+// centre on the regular grid (runtime/mesh.h set_regular_source_grid, the
+// analysis's grid), clamped to [0, 1]: 0 for the floor (content no object
+// claims), 1 for the most significant. Empty when every quad is at the floor
+// (a degenerate significance gives no weight: the caller skips the frame).
+std::vector<float> significance_weights(const std::vector<float>& quad_significance, int cols, int rows,
+                                        Size size);
+
 // One frame of an exported warp file.
 struct WarpFrame {
   int64_t frame = 0, pts = 0;
   std::vector<WarpMesh> eyes;     // in file order
   std::vector<int> source_eye;    // which source eye each shows
+  // Per eye in file order: the optional "significance" (cols*rows), empty
+  // when the method wrote none (the baselines).
+  std::vector<std::vector<float>> significance;
   const WarpMesh* eye_for_source(int source) const;
+  // nullptr when the eye is absent or has no significance.
+  const std::vector<float>* significance_for_source(int source) const;
 };
 struct WarpFile {
   std::string method;

@@ -135,7 +135,8 @@ OUT=$ROOT/docs/RESULTS.md
   echo "Metrics as defined in docs/EVAL.md. Synthetic clips: stereoretarget-sample, 640x360 per eye, 60 frames,"
   echo "features and disparities from the ground truth. Real clips: ../shared/data/stereo/ (SOURCES.md), videos"
   echo "scaled to 640 px per eye; image pairs are one-frame clips (no CCef_T or jitter); features from the KLT"
-  echo "tracker and the block matcher, salient content from the texture proxy. \"n/a\": undefined for every clip."
+  echo "tracker and the block matcher; salient content is the floating run's significance (shape distortion,"
+  echo "salient kept) with the texture proxy beside it (\"(texture)\" columns). \"n/a\": undefined for every clip."
   echo "Generated $(date -u +%Y-%m-%d) from $(git -C "$ROOT" rev-parse --short HEAD 2>/dev/null || echo unknown)."
   echo
   echo "## 16:9 -> 4:3 (horizontal shrink)"
