@@ -212,6 +212,11 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   settings.debug_dir = cl.debug_dir.empty() ? nullptr : cl.debug_dir.c_str();
   settings.debug_every = cl.debug_every;
   settings.threads = std::min(cl.threads, 2);
+  // With two threads or more, decoding runs on a thread of its own. It
+  // starts before the retargeter opens, so the first frames decode while
+  // the retargeter's pools are made (a third of a short run's time).
+  DecodeStage decode;
+  SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
   Context context;
   if (const int code = sr_open(&settings, &context.ctx); code != SR_OK) return from_code(code, sr_open_error());
   sr_context* const ctx = context.ctx;
@@ -261,9 +266,6 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     ~PacketFree() { av_packet_free(p); }
   } packet_free{&audio_packet};
 
-  // With two threads or more, decoding runs on a thread of its own.
-  DecodeStage decode;
-  SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
   const double pool_mib = static_cast<double>(sr_pool_bytes(ctx) + decode.pool_bytes()) / (1024.0 * 1024.0);
   if (cl.max_memory_mib > 0 && pool_mib > cl.max_memory_mib) {
     char text[160];

@@ -14,7 +14,8 @@ namespace {
 
 constexpr std::size_t kHugePage = std::size_t{2} << 20;
 
-// Picture storage, uninitialised (allocate() fills it once; a zeroing vector
+// Picture storage, uninitialised (allocate() fills it once, allocate_unfilled()
+// leaves it to its first frame; a zeroing vector
 // wrote every byte twice). Why not plain new: the pools are large (a 1080p
 // sbs floating run holds ~260 MB of pictures, sized at open) and touching
 // them page by page cost more than the rest of open(): in this VM a 4 kB
@@ -33,6 +34,13 @@ uint8_t* allocate_storage(std::size_t bytes) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
   if (huge) madvise(p, bytes / kHugePage * kHugePage, MADV_HUGEPAGE);  // advice only: failure changes nothing
 #endif
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+  // Fault the pages in now, in one call (Linux 5.14): here each page-fault
+  // exception costs more than the kernel's zeroing of the page, and every
+  // page is written soon anyway (by the fill, or by the first frame a pool
+  // slot takes). Same RSS; failure changes nothing.
+  if (huge) madvise(p, bytes / 4096 * 4096, MADV_POPULATE_WRITE);
+#endif
   return static_cast<uint8_t*>(p);
 }
 
@@ -46,6 +54,11 @@ std::size_t Image420::storage_bytes_for(int width, int height) {
 }
 
 void Image420::allocate(int width, int height) {
+  allocate_unfilled(width, height);
+  fill();
+}
+
+void Image420::allocate_unfilled(int width, int height) {
   if (width != width_ || height != height_ || !storage_) {
     int stride[kPlanes];
     std::size_t total = 0;
@@ -68,7 +81,6 @@ void Image420::allocate(int width, int height) {
       data_[p] = storage_.get() + offsets[p];
     }
   }
-  fill();
 }
 
 void Image420::fill(uint8_t y, uint8_t u, uint8_t v) {

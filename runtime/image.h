@@ -47,6 +47,11 @@ class Image420 {
   // Sizes the image; reallocates only when the size changes. Contents are
   // zeroed luma / neutral chroma (black).
   void allocate(int width, int height);
+  // The same without the fill, for a pool slot that every use writes in full
+  // before it reads it (the retargeter's ring of source frames): the fill
+  // was a second pass over ~240 MB at a 1080p sbs open. The contents are
+  // unspecified until written (fresh pages read as zero).
+  void allocate_unfilled(int width, int height);
   // A view of planes someone else owns (a picture of the C interface):
   // nothing is allocated or copied, and the planes must outlive the view.
   // The view owns no storage (storage_bytes() is 0).

@@ -1,8 +1,10 @@
 #include "runtime/retargeter.h"
 
 #include <algorithm>
+#include <exception>
 #include <filesystem>
 #include <limits>
+#include <thread>
 
 #include "platform/fault_injection.h"
 #include "platform/process_stats.h"
@@ -106,10 +108,46 @@ Status Retargeter::open(const RetargetSettings& settings) {
     analysis_worker_.reset();
   }
 
+  if (warp && (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window))
+    return invalid_argument("the solver window needs 2 <= W and 1 <= S <= W, got W = " +
+                            std::to_string(settings.window) + ", S = " + std::to_string(settings.stride));
+
+  // Baselines hold one frame while the next is filled; the warps hold a
+  // window and one more.
+  ring_.clear();
+  // With an analysis thread, S more: it analyses the next stride of frames
+  // while the caller's thread solves and renders the last.
+  ring_.resize(warp ? settings.window + 1 + (settings.threads == 2 ? settings.stride : 0) : 2);
+  jobs_.assign(ring_.size(), AnalysisJob{});
+  // The ring's pictures are most of the memory (~240 MB at 1080p sbs), and
+  // most of open()'s time is the kernel zeroing their pages. With two
+  // threads, a thread of open()'s own does that while this one opens the
+  // analyser and the solver (whose buffers are the rest). Nothing else
+  // touches ring_ until the join; a std::bad_alloc there is rethrown here.
+  auto allocate_ring_pictures = [this, &settings] {
+    for (Slot& slot : ring_)
+      for (int e = 0; e < settings.eyes; ++e)
+        slot.eye[e].allocate_unfilled(settings.source_eye.stored.width, settings.source_eye.stored.height);
+  };
+  std::exception_ptr ring_failure;
+  std::thread ring_thread;
+  if (settings.threads == 2) {
+    ring_thread = std::thread([&] {
+      try {
+        allocate_ring_pictures();
+      } catch (...) {
+        ring_failure = std::current_exception();
+      }
+    });
+  }
+  struct Join {
+    std::thread* t;
+    ~Join() {
+      if (t->joinable()) t->join();
+    }
+  } join_ring{&ring_thread};
+
   if (warp) {
-    if (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window)
-      return invalid_argument("the solver window needs 2 <= W and 1 <= S <= W, got W = " +
-                              std::to_string(settings.window) + ", S = " + std::to_string(settings.stride));
     SR_RETURN_IF_ERROR(open_warp_stages());
     window_significance_.assign(static_cast<std::size_t>(settings.window) * settings.eyes, nullptr);
     if (!settings.debug_dir.empty()) {
@@ -122,23 +160,20 @@ Status Retargeter::open(const RetargetSettings& settings) {
     solver_.reset();
   }
 
-  // Baselines hold one frame while the next is filled; the warps hold a
-  // window and one more.
-  ring_.clear();
-  // With an analysis thread, S more: it analyses the next stride of frames
-  // while the caller's thread solves and renders the last.
-  ring_.resize(warp ? settings.window + 1 + (settings.threads == 2 ? settings.stride : 0) : 2);
-  jobs_.assign(ring_.size(), AnalysisJob{});
-  for (Slot& slot : ring_)
-    for (int e = 0; e < settings.eyes; ++e) {
-      slot.eye[e].allocate(settings.source_eye.stored.width, settings.source_eye.stored.height);
-      if (warp) {
+  for (int e = 0; e < 2; ++e) baseline_meshes_[e].allocate(cols, rows);
+  SR_RETURN_IF_ERROR(open_output_images());
+  if (ring_thread.joinable()) {
+    ring_thread.join();
+    if (ring_failure) std::rethrow_exception(ring_failure);
+  } else {
+    allocate_ring_pictures();
+  }
+  if (warp)
+    for (Slot& slot : ring_)
+      for (int e = 0; e < settings.eyes; ++e) {
         slot.significance[e].allocate(grid);
         slot.mesh[e].allocate(cols, rows);
       }
-    }
-  for (int e = 0; e < 2; ++e) baseline_meshes_[e].allocate(cols, rows);
-  SR_RETURN_IF_ERROR(open_output_images());
   for (int e = 0; e < 2; ++e) last_meshes_[e] = &baseline_meshes_[0];
   reset();
   stats_ = RetargetStats{};
