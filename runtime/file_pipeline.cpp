@@ -281,6 +281,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   Progress progress(!cl.quiet && platform::is_terminal(2), info.frame_count);
   int64_t frames_out = 0;
   double peak_rss_at_checkpoint = -1;  // at output frame kRssCheckpointFrame
+  platform::HeapStats heap_at_checkpoint, heap_at_last_frame;
   bool input_done = false;
   // Audio goes out in step with the video: a packet waits (held here, one
   // at a time) until the video written reaches its time, plus the sink's
@@ -368,7 +369,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
       const double video_end_seconds = pts * video_tb + frame_seconds;
       SR_RETURN_IF_ERROR(copy_audio(video_end_seconds + sink->audio_lead_seconds()));
       clock.output += platform::monotonic_seconds() - t0;
-      if (frames_out == kRssCheckpointFrame) peak_rss_at_checkpoint = platform::peak_rss_mib();
+      if (frames_out == kRssCheckpointFrame) {
+        peak_rss_at_checkpoint = platform::peak_rss_mib();
+        heap_at_checkpoint = platform::heap_stats();  // no allocation: mallinfo2 reads the arenas
+      }
       if (frames_out == platform::fault_plan().signal_after_frame) std::raise(platform::fault_plan().signal);
       ++frames_out;
       progress.update(frames_out, platform::monotonic_seconds() - start, false);
@@ -539,6 +543,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   {
     const double t0 = platform::monotonic_seconds();
     sink_guard.done = true;
+    heap_at_last_frame = platform::heap_stats();
     SR_RETURN_IF_ERROR(sink->close());
     clock.output += platform::monotonic_seconds() - t0;
   }
@@ -583,6 +588,14 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                                    {"output", clock.output * per_frame}};
     stats["peak_rss_mib"] = platform::peak_rss_mib();
     if (peak_rss_at_checkpoint >= 0) stats["peak_rss_mib_at_frame_300"] = peak_rss_at_checkpoint;
+    // The C library's heap at frame 300 and after the last frame (before the
+    // outputs close): an RSS growth with no growth in use is fragmentation
+    // (platform::configure_heap_for_streaming).
+    auto heap_json = [](const platform::HeapStats& h) {
+      return nlohmann::json{{"arena_mib", h.arena_mib}, {"in_use_mib", h.in_use_mib}, {"free_mib", h.free_mib}};
+    };
+    if (peak_rss_at_checkpoint >= 0) stats["heap_at_frame_300"] = heap_json(heap_at_checkpoint);
+    stats["heap_at_last_frame"] = heap_json(heap_at_last_frame);
     stats["pool_mib"] = pool_mib;
     stats["method"] = cl.method;
     stats["latency_frames"] = sr_latency_frames(ctx);

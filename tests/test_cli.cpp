@@ -70,6 +70,13 @@ TEST_P(EveryMethod, SampleToFourThreeKeepsFramesAudioAndStereoTag) {
   EXPECT_EQ(stats["method"], GetParam());
   for (const char* key : {"wall_s", "fps", "peak_rss_mib"}) EXPECT_GT(stats[key].get<double>(), 0.0) << key;
   for (const char* stage : {"decode", "render", "output"}) EXPECT_TRUE(stats["stage_ms_per_frame"].contains(stage));
+  // The C heap after the last frame (glibc): the arenas hold what is in use
+  // and what is free, and the pipeline's own allocations are in use then.
+  const json heap = stats["heap_at_last_frame"];
+  EXPECT_GT(heap["in_use_mib"].get<double>(), 0.0);
+  EXPECT_NEAR(heap["arena_mib"].get<double>(), heap["in_use_mib"].get<double>() + heap["free_mib"].get<double>(),
+              0.01);
+  EXPECT_FALSE(stats.contains("heap_at_frame_300"));  // 20 frames: no checkpoint
   EXPECT_EQ(stats["input"]["layout"], "sbs");
   EXPECT_EQ(stats["input"]["size"], json({1280, 360}));
   EXPECT_EQ(stats["output"]["size"], json({960, 360}));

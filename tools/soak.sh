@@ -40,6 +40,10 @@ growth = s["peak_rss_mib"] - s.get("peak_rss_mib_at_frame_300", float("nan"))
 print(f"soak: {s['frames']} of {frames} frames in {wall:.1f} s ({s['frames'] / wall:.1f} fps), method {s['method']}")
 print(f"soak: peak RSS {s['peak_rss_mib']:.2f} MiB, at frame 300 {s.get('peak_rss_mib_at_frame_300', -1):.2f} MiB "
       f"(growth {growth:.2f} MiB); steady-state allocations {s['steady_state_allocations']}")
+h0, h1 = s.get("heap_at_frame_300"), s.get("heap_at_last_frame")
+if h0 and h1:
+    print(f"soak: C heap from frame 300 to the last frame: arenas {h0['arena_mib']:.2f} -> {h1['arena_mib']:.2f} MiB, "
+          f"in use {h0['in_use_mib']:.2f} -> {h1['in_use_mib']:.2f}, free {h0['free_mib']:.2f} -> {h1['free_mib']:.2f}")
 reasons = ", ".join(f"{k[9:]} {v}" for k, v in solver.items() if k.startswith("fallback_") and k != "fallback_windows" and v)
 print(f"soak: windows {solver.get('windows', 0)}, fallback windows {solver.get('fallback_windows', 0)} ({reasons}), "
       f"scene cuts {s['scene_cuts']}, decode errors {s['input']['decode_errors']}")

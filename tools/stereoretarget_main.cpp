@@ -3,11 +3,15 @@
 #include <cstdio>
 
 #include "io/libav_log.h"
+#include "platform/process_stats.h"
 #include "platform/stop_signal.h"
 #include "runtime/file_pipeline.h"
 #include "runtime/options.h"
 
 int main(int argc, char** argv) {
+  // Before any thread exists: bounds the heap's fragmentation over a long
+  // stream (platform/process_stats.h says why and what it measured).
+  sr::platform::configure_heap_for_streaming();
   // A closed pipe must be an error value (EPIPE), not a silent death.
   std::signal(SIGPIPE, SIG_IGN);
   // A file over RLIMIT_FSIZE must be an error value (EFBIG), not a kill.
