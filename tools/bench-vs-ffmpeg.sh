@@ -4,16 +4,21 @@
 # null sink. Runs the two alternately REPEAT times and prints the median of
 # each, and their ratio (timings on a shared machine are noisy: compare
 # within one run).
-#   tools/bench-vs-ffmpeg.sh [--method M] [--frames N] [--repeat R] [--threads T]
+#   tools/bench-vs-ffmpeg.sh [--method M] [--frames N] [--repeat R] [--threads T] [--steady N2]
+# --steady N2 also times both on an N2-frame clip (N2 > N) of the same
+# content, and splits each tool's time into startup and steady state: the
+# steady rate is (N2 - N) / (t2 - t), the startup t - N / rate. A short
+# clip weighs our open() (the window's frame pools) more than ffmpeg's.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-method=linear frames=120 repeat=3 threads=1
+method=linear frames=120 repeat=3 threads=1 steady=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --method) method=$2; shift 2 ;;
     --frames) frames=$2; shift 2 ;;
     --repeat) repeat=$2; shift 2 ;;
     --threads) threads=$2; shift 2 ;;
+    --steady) steady=$2; shift 2 ;;
     *) echo "bench-vs-ffmpeg: unknown option $1" >&2; exit 2 ;;
   esac
 done
@@ -21,25 +26,52 @@ bin=build/bin
 [ -x $bin/stereoretarget ] || tools/build.sh >/dev/null
 work=build/bench-vs-ffmpeg
 mkdir -p $work
-clip=$work/sample_1080p_sbs_$frames.mkv
-[ -f "$clip" ] || $bin/stereoretarget-sample -o "$clip" --truth $work/truth.json --size 1920x1080 \
-  --frames "$frames" --layout sbs --objects 4 --pan 2 --seed 7 2>/dev/null
+clip_of() {  # the N-frame sample, made once
+  local c=$work/sample_1080p_sbs_$1.mkv
+  [ -f "$c" ] || $bin/stereoretarget-sample -o "$c" --truth $work/truth_$1.json --size 1920x1080 \
+    --frames "$1" --layout sbs --objects 4 --pan 2 --seed 7 2>/dev/null
+  echo "$c"
+}
 
-time_of() {  # prints wall seconds of the command
+time_of() {  # prints wall seconds of the command; a failed command fails the benchmark
   local t0 t1
-  t0=$(date +%s.%N); "$@" >/dev/null 2>&1; t1=$(date +%s.%N)
+  t0=$(date +%s.%N)
+  if ! "$@" >/dev/null 2>&1; then echo "bench-vs-ffmpeg: failed: $*" >&2; return 1; fi
+  t1=$(date +%s.%N)
   awk -v a="$t0" -v b="$t1" 'BEGIN {printf "%.4f\n", b - a}'
 }
 median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
-ours=() theirs=()
-for _ in $(seq "$repeat"); do
-  ours+=("$(time_of $bin/stereoretarget -i "$clip" --aspect 4:3 --method "$method" --threads "$threads" -o - --quiet)")
-  theirs+=("$(time_of ffmpeg -v error -threads "$threads" -i "$clip" -vf scale=2880:1080 -f rawvideo -)")
-done
-o=$(printf '%s\n' "${ours[@]}" | median)
-f=$(printf '%s\n' "${theirs[@]}" | median)
-printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %d, median of %d runs\n' "$clip" "$frames" "$threads" "$repeat"
-printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$frames" -v t="$o" 'BEGIN {print n / t}')" "$o"
-printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$frames" -v t="$f" 'BEGIN {print n / t}')" "$f"
-printf 'ratio (ours / ffmpeg)          %7.2f\n' "$(awk -v a="$f" -v b="$o" 'BEGIN {print a / b}')"
+# Times both tools on CLIP, alternating, REPEAT times; sets $o and $f (medians).
+run_pair() {
+  local clip=$1 t ours=() theirs=()
+  for _ in $(seq "$repeat"); do
+    t=$(time_of $bin/stereoretarget -i "$clip" --aspect 4:3 --method "$method" --threads "$threads" -o - --quiet) || exit 1
+    ours+=("$t")
+    t=$(time_of ffmpeg -v error -threads "$threads" -i "$clip" -vf scale=2880:1080 -f rawvideo -) || exit 1
+    theirs+=("$t")
+  done
+  o=$(printf '%s\n' "${ours[@]}" | median)
+  f=$(printf '%s\n' "${theirs[@]}" | median)
+}
+report() {  # CLIP FRAMES
+  printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %d, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
+  printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$2" -v t="$o" 'BEGIN {print n / t}')" "$o"
+  printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$f" 'BEGIN {print n / t}')" "$f"
+  printf 'ratio (ours / ffmpeg)          %7.2f\n' "$(awk -v a="$f" -v b="$o" 'BEGIN {print a / b}')"
+}
+
+clip=$(clip_of "$frames")
+run_pair "$clip"
+report "$clip" "$frames"
+[ "$steady" -gt 0 ] || exit 0
+[ "$steady" -gt "$frames" ] || { echo "bench-vs-ffmpeg: --steady must exceed --frames" >&2; exit 2; }
+o1=$o f1=$f
+clip2=$(clip_of "$steady")
+run_pair "$clip2"
+report "$clip2" "$steady"
+awk -v n1="$frames" -v n2="$steady" -v o1="$o1" -v o2="$o" -v f1="$f1" -v f2="$f" 'BEGIN {
+  ro = (n2 - n1) / (o2 - o1); rf = (n2 - n1) / (f2 - f1)
+  printf "steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f\n", n1, n2, ro, rf, ro / rf
+  printf "startup: stereoretarget %.2f s, ffmpeg %.2f s\n", o1 - n1 / ro, f1 - n1 / rf
+}'

@@ -5,6 +5,12 @@
 #   every frame comes out (none dropped), no window falls back, no heap
 #   allocation in the steady state, and peak RSS within 2 MiB of its value
 #   at frame 300.
+# What still grows (2026-12-14, 20000 frames: 1.38 MiB): libavformat's
+# Matroska demuxer adds a seek-index entry (24 bytes) for every keyframe
+# block it reads, and every audio packet is one: ~0.75 MiB of the heap in
+# use here, linear in the stream's duration (heaptrack: av_add_index_entry
+# under av_read_frame; max_index_size does not cap this path). The rest is
+# the heap's free space and pages touched late.
 # Usage: tools/soak.sh [--frames N] [--size WxH] [--method M] [--build DIR]
 set -euo pipefail
 cd "$(dirname "$0")/.."
