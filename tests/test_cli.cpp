@@ -72,10 +72,14 @@ TEST_P(EveryMethod, SampleToFourThreeKeepsFramesAudioAndStereoTag) {
   for (const char* stage : {"decode", "render", "output"}) EXPECT_TRUE(stats["stage_ms_per_frame"].contains(stage));
   // The C heap after the last frame (glibc): the arenas hold what is in use
   // and what is free, and the pipeline's own allocations are in use then.
+  // (AddressSanitizer owns malloc: glibc's arenas then read as zeros.)
   const json heap = stats["heap_at_last_frame"];
+  for (const char* key : {"arena_mib", "in_use_mib", "free_mib"}) EXPECT_TRUE(heap.contains(key)) << key;
+#if !defined(__SANITIZE_ADDRESS__)
   EXPECT_GT(heap["in_use_mib"].get<double>(), 0.0);
   EXPECT_NEAR(heap["arena_mib"].get<double>(), heap["in_use_mib"].get<double>() + heap["free_mib"].get<double>(),
               0.01);
+#endif
   EXPECT_FALSE(stats.contains("heap_at_frame_300"));  // 20 frames: no checkpoint
   EXPECT_EQ(stats["input"]["layout"], "sbs");
   EXPECT_EQ(stats["input"]["size"], json({1280, 360}));
