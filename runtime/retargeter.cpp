@@ -4,6 +4,7 @@
 #include <exception>
 #include <filesystem>
 #include <limits>
+#include <system_error>
 #include <thread>
 
 #include "platform/fault_injection.h"
@@ -132,13 +133,18 @@ Status Retargeter::open(const RetargetSettings& settings) {
   std::exception_ptr ring_failure;
   std::thread ring_thread;
   if (settings.threads == 2) {
-    ring_thread = std::thread([&] {
-      try {
-        allocate_ring_pictures();
-      } catch (...) {
-        ring_failure = std::current_exception();
-      }
-    });
+    try {
+      ring_thread = std::thread([&] {
+        try {
+          allocate_ring_pictures();
+        } catch (...) {
+          ring_failure = std::current_exception();
+        }
+      });
+    } catch (const std::system_error&) {
+      // No thread to be had (memory, limits): the pictures are made below,
+      // on this thread, and a failure there is the caller's bad_alloc.
+    }
   }
   struct Join {
     std::thread* t;

@@ -117,21 +117,26 @@ TEST(CApi, OutOfMemoryInOpenIsENOMEM) {
 #if SR_SANITIZED
   GTEST_SKIP() << "an address-space limit breaks the sanitizer's shadow memory";
 #endif
-  const pid_t child = fork();
-  ASSERT_GE(child, 0);
-  if (child == 0) {
-    rlimit limit{};
-    limit.rlim_cur = limit.rlim_max = 768ull << 20;
-    setrlimit(RLIMIT_AS, &limit);
-    const sr_settings s = settings_for(7680, 4320, "floating");
-    sr_context* ctx = nullptr;
-    const int rc = sr_open(&s, &ctx);
-    _exit(rc == SR_ENOMEM && std::strcmp(sr_open_error(), "out of memory") == 0 && ctx == nullptr ? 0 : 10 - rc);
+  // With two threads the ring's pictures are made on a thread of open()'s
+  // own, beside the analyser: whichever runs out first, open() says ENOMEM.
+  for (const int threads : {1, 2}) {
+    const pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      rlimit limit{};
+      limit.rlim_cur = limit.rlim_max = 768ull << 20;
+      setrlimit(RLIMIT_AS, &limit);
+      sr_settings s = settings_for(7680, 4320, "floating");
+      s.threads = threads;
+      sr_context* ctx = nullptr;
+      const int rc = sr_open(&s, &ctx);
+      _exit(rc == SR_ENOMEM && std::strcmp(sr_open_error(), "out of memory") == 0 && ctx == nullptr ? 0 : 10 - rc);
+    }
+    int status = 0;
+    ASSERT_EQ(waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFEXITED(status)) << "threads " << threads << ": the child died of signal " << WTERMSIG(status);
+    EXPECT_EQ(WEXITSTATUS(status), 0) << "threads " << threads;
   }
-  int status = 0;
-  ASSERT_EQ(waitpid(child, &status, 0), child);
-  ASSERT_TRUE(WIFEXITED(status)) << "the child died of signal " << WTERMSIG(status);
-  EXPECT_EQ(WEXITSTATUS(status), 0);
 }
 
 // A textured eye that moves: a bright square over a gradient, shifted by
