@@ -24,11 +24,14 @@ ninja -C build-sanitize
 # allocation-counting tests (the sanitizer owns malloc here, so they count
 # less) and the solver's accuracy check (numerics, 41 s under ASan): about
 # 60 s more.
+# LSAN_OPTIONS: tools/lsan.supp (a leak inside libx264 after an interrupted
+# run); print_suppressions=0 keeps stderr to what the tests count.
 # SDL_RENDER_DRIVER=software: Mesa's GL driver, which SDL loads and unloads
 # with dlopen, leaks 2 x 56 bytes that LeakSanitizer can no longer name (the
 # library is gone at exit); the software renderer draws the same pixels.
 SDL_RENDER_DRIVER=software \
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 \
+LSAN_OPTIONS=suppressions=$PWD/tools/lsan.supp:print_suppressions=0 \
 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900 \
     -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*|Methods/RetargeterSteadyState\..*|Solver\.NoHeapAllocationAfterOpen|Solver\.CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance)$'
