@@ -406,12 +406,25 @@ void Retargeter::analyse(AnalysisJob& job) {
   Slot& slot = *job.slot;
   // Clarification 7: a cut ends the scene (take_analysed solves what is
   // held as its last window); the analysis starts afresh from this frame.
-  job.cut = cuts_.push(slot.eye[0]);
-  if (job.cut) analyzer_->begin_scene();
+  // The cut is decided on the left eye as the analyser scales it (prepare:
+  // ~58 k pixels a plane instead of the stored frame), before the rest of
+  // the analysis, which begin_scene() must precede.
+  job.cut = false;
   job.stats = AnalysisFrameStats{};
-  job.status = analyzer_->analyze(slot.eye[0], settings_.eyes == 2 ? &slot.eye[1] : nullptr, job.index,
-                                  &slot.significance[0], settings_.eyes == 2 ? &slot.significance[1] : nullptr,
-                                  &job.stats);
+  job.status = analyzer_->prepare(slot.eye[0], settings_.eyes == 2 ? &slot.eye[1] : nullptr);
+  if (job.status.is_ok()) {
+    CutPlanes left;
+    for (int p = 0; p < 3; ++p) {
+      left.data[p] = analyzer_->analysis_plane(0, p);
+      left.stride[p] = analyzer_->analysis_width();
+    }
+    left.width = analyzer_->analysis_width();
+    left.height = analyzer_->analysis_height();
+    job.cut = cuts_.push(left);
+    if (job.cut) analyzer_->begin_scene();
+    job.status = analyzer_->analyze_prepared(job.index, &slot.significance[0],
+                                             settings_.eyes == 2 ? &slot.significance[1] : nullptr, &job.stats);
+  }
   if (job.status.is_ok() && job.index == platform::fault_plan().nan_significance_frame) {
     // Injected fault (docs/FAULTS.md): the solver must notice and fall back.
     slot.significance[0].quad_significance[0] = std::numeric_limits<float>::quiet_NaN();

@@ -11,16 +11,17 @@ void SceneCutDetector::reset() {
   history_next_ = 0;
 }
 
-// The same sums as compute_reference(), faster: it read the full-resolution
-// luma in tile-wide runs of ~30 pixels (1080p: 5% of a whole floating run,
-// perf), and a histogram bin hit twice in a row waits for its own store.
-// Here each band of rows (one thumbnail row) is summed into per-column
-// totals by one contiguous loop per row (vectorised), then each tile adds
-// its columns; the histograms count into four copies, pixel i into copy
-// i % 4, added after. Integer sums: the same numbers in any order.
-void SceneCutDetector::compute(const Image420& frame, Signature* out) {
-  constexpr int kMaxColumns = 8192;  // wider frames take the plain loops
-  const int w = frame.width(), h = frame.height();
+// The same sums as compute_reference(), faster: a thumbnail tile is ~5
+// pixels wide, so per-tile loops are mostly loop overhead, and a histogram
+// bin hit twice in a row (flat areas: most of a frame) waits for its own
+// store. Here each band of rows (one thumbnail row) is summed into
+// per-column totals by one contiguous loop per row (vectorised), then each
+// tile adds its columns; the histograms count into four copies, pixel i
+// into copy i % 4, added after. Integer sums: the same numbers in any
+// order.
+void SceneCutDetector::compute(const CutPlanes& frame, Signature* out) {
+  constexpr int kMaxColumns = 4096;  // wider planes take the plain loops
+  const int w = frame.width, h = frame.height;
   if (w > kMaxColumns) {
     compute_reference(frame, out);
     return;
@@ -30,7 +31,7 @@ void SceneCutDetector::compute(const Image420& frame, Signature* out) {
     const int y0 = ty * h / kThumbHeight, y1 = std::max(y0 + 1, (ty + 1) * h / kThumbHeight);
     std::fill_n(column, w, 0u);
     for (int y = y0; y < y1; ++y) {
-      const uint8_t* row = frame.row(0, y);
+      const uint8_t* row = frame.data[0] + y * frame.stride[0];
       for (int x = 0; x < w; ++x) column[x] += row[x];
     }
     for (int tx = 0; tx < kThumbWidth; ++tx) {
@@ -41,19 +42,18 @@ void SceneCutDetector::compute(const Image420& frame, Signature* out) {
       out->thumb[ty * kThumbWidth + tx] = static_cast<uint8_t>((sum + n / 2) / n);
     }
   }
-  for (int p = 0; p < Image420::kPlanes; ++p) {
+  for (int p = 0; p < 3; ++p) {
     uint32_t copies[4][kBins] = {};
-    const int pw = frame.plane_width(p);
-    for (int y = 0; y < frame.plane_height(p); y += 2) {
-      const uint8_t* row = frame.row(p, y);
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* row = frame.data[p] + y * frame.stride[p];
       int x = 0;
-      for (; x + 6 < pw; x += 8) {
+      for (; x + 3 < w; x += 4) {
         ++copies[0][row[x] >> 3];
-        ++copies[1][row[x + 2] >> 3];
-        ++copies[2][row[x + 4] >> 3];
-        ++copies[3][row[x + 6] >> 3];
+        ++copies[1][row[x + 1] >> 3];
+        ++copies[2][row[x + 2] >> 3];
+        ++copies[3][row[x + 3] >> 3];
       }
-      for (; x < pw; x += 2) ++copies[0][row[x] >> 3];
+      for (; x < w; ++x) ++copies[0][row[x] >> 3];
     }
     out->samples[p] = 0;
     for (int b = 0; b < kBins; ++b) {
@@ -63,36 +63,37 @@ void SceneCutDetector::compute(const Image420& frame, Signature* out) {
   }
 }
 
-void SceneCutDetector::compute_reference(const Image420& frame, Signature* out) {
+void SceneCutDetector::compute_reference(const CutPlanes& frame, Signature* out) {
   // Thumbnail: the mean of each of 64x36 rectangles of the luma plane (their
-  // edges at floor(i * W / 64)); integer sums in a fixed order.
-  const int w = frame.width(), h = frame.height();
+  // edges at floor(i * W / 64), at least one pixel); integer sums in a fixed
+  // order.
+  const int w = frame.width, h = frame.height;
   for (int ty = 0; ty < kThumbHeight; ++ty) {
     const int y0 = ty * h / kThumbHeight, y1 = std::max(y0 + 1, (ty + 1) * h / kThumbHeight);
     for (int tx = 0; tx < kThumbWidth; ++tx) {
       const int x0 = tx * w / kThumbWidth, x1 = std::max(x0 + 1, (tx + 1) * w / kThumbWidth);
       uint64_t sum = 0;
       for (int y = y0; y < y1; ++y) {
-        const uint8_t* row = frame.row(0, y);
+        const uint8_t* row = frame.data[0] + y * frame.stride[0];
         for (int x = x0; x < x1; ++x) sum += row[x];
       }
       const uint64_t n = static_cast<uint64_t>(y1 - y0) * (x1 - x0);
       out->thumb[ty * kThumbWidth + tx] = static_cast<uint8_t>((sum + n / 2) / n);
     }
   }
-  // Histograms on every other row and column: plenty for 32 bins.
-  for (int p = 0; p < Image420::kPlanes; ++p) {
+  // Histograms of every pixel of each plane (they are small).
+  for (int p = 0; p < 3; ++p) {
     out->histogram[p].fill(0);
     out->samples[p] = 0;
-    for (int y = 0; y < frame.plane_height(p); y += 2) {
-      const uint8_t* row = frame.row(p, y);
-      for (int x = 0; x < frame.plane_width(p); x += 2) ++out->histogram[p][row[x] >> 3];
+    for (int y = 0; y < h; ++y) {
+      const uint8_t* row = frame.data[p] + y * frame.stride[p];
+      for (int x = 0; x < w; ++x) ++out->histogram[p][row[x] >> 3];
     }
     for (uint32_t c : out->histogram[p]) out->samples[p] += c;
   }
 }
 
-bool SceneCutDetector::push(const Image420& frame) {
+bool SceneCutDetector::push(const CutPlanes& frame) {
   const int previous = current_;
   current_ ^= 1;
   Signature& now = signatures_[current_];

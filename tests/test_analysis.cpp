@@ -592,6 +592,54 @@ TEST(AnalysisMemory, NoAllocationAfterWarmUp) {
   }
 }
 
+// analyze() in two steps (the retargeter decides the scene cut between
+// them, on the scaled left eye, and calls begin_scene() there) gives the
+// same bits as analyze() with begin_scene() before it; and
+// analyze_prepared() needs a prepare() of its own.
+TEST(AnalysisSplit, PrepareThenAnalyzePreparedIsAnalyze) {
+  sample::SampleGenerator gen;
+  sample::SampleSettings ss = small_clip(8, 2);
+  ss.cuts = 1;
+  ASSERT_TRUE(gen.open(ss).is_ok());
+  const AnalysisSettings as = settings_for(gen, Size{480, 360});
+  SignificanceAnalyzer whole, split;
+  ASSERT_TRUE(whole.open(as).is_ok());
+  ASSERT_TRUE(split.open(as).is_ok());
+  GridSignificance gw[2], gs[2];
+  for (int e = 0; e < 2; ++e) gw[e].allocate(as.grid), gs[e].allocate(as.grid);
+  EXPECT_EQ(split.analyze_prepared(0, &gs[0], &gs[1], nullptr).code(), StatusCode::kInvalidArgument);
+  const int n = whole.analysis_width() * whole.analysis_height();
+  for (int t = 0; t < 8; ++t) {
+    ASSERT_TRUE(gen.render(t).is_ok());
+    const bool cut = t == gen.cuts()[0];
+    if (cut) whole.begin_scene();
+    AnalysisFrameStats sw, sp;
+    ASSERT_TRUE(whole.analyze(gen.stored_eye(0), &gen.stored_eye(1), t, &gw[0], &gw[1], &sw).is_ok());
+    ASSERT_TRUE(split.prepare(gen.stored_eye(0), &gen.stored_eye(1)).is_ok());
+    if (cut) split.begin_scene();
+    ASSERT_TRUE(split.analyze_prepared(t, &gs[0], &gs[1], &sp).is_ok());
+    EXPECT_EQ(split.analyze_prepared(t, &gs[0], &gs[1], nullptr).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(sw.regions, sp.regions) << t;
+    EXPECT_EQ(sw.new_regions, sp.new_regions) << t;
+    EXPECT_EQ(sw.camera_dx, sp.camera_dx) << t;
+    EXPECT_EQ(sw.camera_dy, sp.camera_dy) << t;
+    for (int e = 0; e < 2; ++e) {
+      EXPECT_EQ(gw[e].left, gs[e].left) << t;
+      EXPECT_EQ(gw[e].right, gs[e].right) << t;
+      EXPECT_EQ(gw[e].top, gs[e].top) << t;
+      EXPECT_EQ(gw[e].bottom, gs[e].bottom) << t;
+      EXPECT_EQ(gw[e].quad_object, gs[e].quad_object) << t;
+      EXPECT_EQ(gw[e].quad_significance, gs[e].quad_significance) << t;
+      EXPECT_EQ(gw[e].degenerate, gs[e].degenerate) << t;
+      EXPECT_TRUE(std::equal(whole.saliency(e), whole.saliency(e) + n, split.saliency(e))) << t;
+      EXPECT_TRUE(std::equal(whole.segment_ids(e), whole.segment_ids(e) + n, split.segment_ids(e))) << t;
+      for (int p = 0; p < 3; ++p)
+        EXPECT_TRUE(std::equal(whole.analysis_plane(e, p), whole.analysis_plane(e, p) + n, split.analysis_plane(e, p)))
+            << t;
+    }
+  }
+}
+
 TEST(AnalysisSettingsCheck, RejectsBadSettings) {
   AnalysisSettings as;
   as.grid = GridSpec{32, 18, 640, 360};

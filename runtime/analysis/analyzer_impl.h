@@ -72,13 +72,15 @@ struct SignificanceAnalyzer::Impl {
   std::vector<int32_t> quad_count, touched;
   std::array<double, kEllipseSamples> circle_c{}, circle_s{};
 
+  bool prepared = false;  // prepare() ran since the last analyze_prepared()
   int64_t last_frame = -1;
   AnalysisFrameStats last_stats;
   GridSignificance last_grid[2];
 
   Status open(const AnalysisSettings& settings);
-  Status analyze(const Image420& left, const Image420* right, int64_t frame_index, GridSignificance* out_left,
-                 GridSignificance* out_right, AnalysisFrameStats* stats);
+  Status prepare(const Image420& left, const Image420* right);
+  Status analyze_prepared(int64_t frame_index, GridSignificance* out_left, GridSignificance* out_right,
+                          AnalysisFrameStats* stats);
   void prepare_eye(const Image420& img, Eye& e);
   void colour_cue(Eye& e);
   void motion_cue(Eye& e);

@@ -109,7 +109,19 @@ void SignificanceAnalyzer::begin_scene() {
 Status SignificanceAnalyzer::analyze(const Image420& left, const Image420* right, int64_t frame_index,
                                      GridSignificance* out_left, GridSignificance* out_right,
                                      AnalysisFrameStats* stats) {
-  return impl_->analyze(left, right, frame_index, out_left, out_right, stats);
+  SR_RETURN_IF_ERROR(impl_->prepare(left, right));
+  return impl_->analyze_prepared(frame_index, out_left, out_right, stats);
+}
+Status SignificanceAnalyzer::prepare(const Image420& left, const Image420* right) {
+  return impl_->prepare(left, right);
+}
+Status SignificanceAnalyzer::analyze_prepared(int64_t frame_index, GridSignificance* out_left,
+                                              GridSignificance* out_right, AnalysisFrameStats* stats) {
+  return impl_->analyze_prepared(frame_index, out_left, out_right, stats);
+}
+const uint8_t* SignificanceAnalyzer::analysis_plane(int e, int plane) const {
+  const Impl::Eye& E = impl_->eye[e];
+  return (plane == 0 ? E.y : plane == 1 ? E.u : E.v).px.data();
 }
 
 int SignificanceAnalyzer::analysis_width() const { return impl_->aw; }
@@ -618,14 +630,26 @@ void SignificanceAnalyzer::Impl::quad_objects(const Eye& e, int eye_index, GridS
   (void)e;
 }
 
-Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420* right, int64_t frame_index,
-                                           GridSignificance* out_left, GridSignificance* out_right,
-                                           AnalysisFrameStats* stats) {
+// The eyes' planes at the analysis size (prepare_eye writes y, u, v, the
+// blurred features and `coarse` of this frame; the previous frame's coarse
+// luma is `prev_coarse`, swapped in only at the end of analyze_prepared, and
+// begin_scene() resets have_prev and the segmenter only).
+Status SignificanceAnalyzer::Impl::prepare(const Image420& left, const Image420* right) {
   if (!opened) return invalid_argument("analysis: analyze() before open()");
   if (left.width() != s.stored_width || left.height() != s.stored_height)
     return invalid_argument("analysis: the left eye is not the stored eye size given at open");
   if (eyes == 2 && (right == nullptr || right->width() != s.stored_width || right->height() != s.stored_height))
     return invalid_argument("analysis: the right eye is missing or not the stored eye size");
+  prepare_eye(left, eye[0]);
+  if (eyes == 2) prepare_eye(*right, eye[1]);
+  prepared = true;
+  return Status::ok();
+}
+
+Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSignificance* out_left,
+                                                    GridSignificance* out_right, AnalysisFrameStats* stats) {
+  if (!prepared) return invalid_argument("analysis: analyze_prepared() without prepare()");
+  prepared = false;
   GridSignificance* outs[2] = {out_left, out_right};
   for (int e = 0; e < eyes; ++e) {
     const GridSignificance* o = outs[e];
@@ -655,9 +679,6 @@ Status SignificanceAnalyzer::Impl::analyze(const Image420& left, const Image420*
       }
     }
   }
-
-  prepare_eye(left, eye[0]);
-  if (eyes == 2) prepare_eye(*right, eye[1]);
 
   // Camera motion from the left eye (both eyes share the camera).
   const bool with_motion = have_prev;

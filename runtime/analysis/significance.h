@@ -139,6 +139,21 @@ class SignificanceAnalyzer {
   // allocation. stats may be null.
   Status analyze(const Image420& left, const Image420* right, int64_t frame_index, GridSignificance* out_left,
                  GridSignificance* out_right, AnalysisFrameStats* stats);
+  // analyze() in two steps, so that the scene-cut decision can be made from
+  // the scaled left eye (analysis_plane) and begin_scene() called before the
+  // rest: prepare() checks the eyes and scales them to the analysis size
+  // (nothing in it depends on the previous frame or the scene, and
+  // begin_scene() leaves what it wrote alone); analyze_prepared() is the
+  // rest of analyze() for the eyes of the last prepare(). prepare() then
+  // analyze_prepared() gives the same bits as analyze(). No heap allocation.
+  Status prepare(const Image420& left, const Image420* right);
+  Status analyze_prepared(int64_t frame_index, GridSignificance* out_left, GridSignificance* out_right,
+                          AnalysisFrameStats* stats);
+  // The eye's plane (0 Y, 1 U, 2 V) as the last prepare() scaled it:
+  // analysis_width x analysis_height bytes, rows analysis_width apart, the
+  // chroma area-averaged from the 4:2:0 planes to the same size (not
+  // blurred). Valid until the next prepare().
+  const uint8_t* analysis_plane(int eye, int plane) const;
   // Debug pictures of the last analysed frame, PNG files in `dir`:
   // <frame>_<eye>_{saliency,segments,significance,overlay}.png (eye: left,
   // right). Allocates (debug only). `frame` is only used in the names.
