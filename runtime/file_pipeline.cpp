@@ -21,6 +21,7 @@ extern "C" {
 #include "runtime/decode_stage.h"
 #include "runtime/frame_hash.h"
 #include "runtime/output_sink.h"
+#include "runtime/sequence_worker.h"
 #include "runtime/methods.h"
 #include "runtime/stereoretarget.h"
 #include "runtime/warp_export.h"
@@ -450,6 +451,28 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   int stop_signal = 0;
   bool user_quit = false;
   Status loop_error;
+  // With two threads the decoded frame is copied into the context's input
+  // pictures on a thread of its own while this one writes out a frame: the
+  // copy (6 MB a frame at 1080p sbs, into the cold ring) was 3% of the CPU,
+  // on this thread, which is the busiest. The lent pictures stay valid
+  // across sr_receive_frame until sr_commit_input.
+  struct InputCopy {
+    const DecodeStage::Frame* decoded = nullptr;
+    Image420 left, right;
+  } input_copy;
+  auto copy_input = [&] {
+    const DecodeStage::Frame& d = *input_copy.decoded;
+    if (two_files) {
+      copy_rect(d.image[0], ImageRect{0, 0, info.size.width, info.size.height}, input_copy.left);
+      copy_rect(d.image[1], ImageRect{0, 0, info.size.width, info.size.height}, input_copy.right);
+    } else {
+      unpack_eyes(d.image[0], layout, input_copy.left,
+                  layout == StereoLayout::kMono ? input_copy.left : input_copy.right);
+    }
+  };
+  SequenceWorker input_copier;
+  if (cl.threads >= 2) SR_RETURN_IF_ERROR(input_copier.start([&](int64_t) { copy_input(); }));
+  const bool copy_beside = cl.threads >= 2;
   auto run_input = [&]() -> Status {
   while (!input_done) {
     if ((stop_signal = platform::stop_signal()) != 0) return Status::ok();
@@ -467,23 +490,29 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     const DecodeStage::Frame* decoded = nullptr;
     s = decode.next(&decoded);
     int64_t pts = 0;
+    Status drained;
     if (s.is_ok()) {
       platform::ProjectScope scope;
       pts = decoded->pts;
-      Image420 left_view, right_view;
-      view_of(left_picture, &left_view);
-      if (settings.eyes == 2) view_of(right_picture, &right_view);
-      Image420* left = &left_view;
-      Image420* right = &right_view;
-      if (two_files) {
-        copy_rect(decoded->image[0], ImageRect{0, 0, info.size.width, info.size.height}, *left);
-        copy_rect(decoded->image[1], ImageRect{0, 0, info.size.width, info.size.height}, *right);
+      input_copy.decoded = decoded;
+      view_of(left_picture, &input_copy.left);
+      if (settings.eyes == 2) view_of(right_picture, &input_copy.right);
+      if (copy_beside) {
+        input_copier.post();
+        clock.decode += platform::monotonic_seconds() - t0;
+        drained = drain_output(1);  // no return before the wait: the copy uses the views
+        const double t1 = platform::monotonic_seconds();
+        input_copier.wait_for(input_copier.posted() - 1);
+        clock.decode += platform::monotonic_seconds() - t1;
       } else {
-        unpack_eyes(decoded->image[0], layout, *left, layout == StereoLayout::kMono ? *left : *right);
+        copy_input();
+        clock.decode += platform::monotonic_seconds() - t0;
       }
       decode.release();
+    } else {
+      clock.decode += platform::monotonic_seconds() - t0;
     }
-    clock.decode += platform::monotonic_seconds() - t0;
+    SR_RETURN_IF_ERROR(drained);
     if (s.code() == StatusCode::kReconfigure) {
       SR_RETURN_IF_ERROR(reopen_for_change());
       continue;
@@ -495,7 +524,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     }
     SR_RETURN_IF_ERROR(s);
     SR_RETURN_IF_ERROR(context.status(sr_commit_input(ctx, pts)));
-    SR_RETURN_IF_ERROR(drain_output(1));
+    if (!copy_beside) SR_RETURN_IF_ERROR(drain_output(1));
   }
   return Status::ok();
   };

@@ -64,6 +64,7 @@ Retargeter::Retargeter() = default;
 Retargeter::~Retargeter() = default;
 
 Status Retargeter::open(const RetargetSettings& settings) {
+  drop_render_ahead();
   settings_ = settings;
   SR_RETURN_IF_ERROR(resolve_output_geometry(settings, &geometry_));
   const bool warp = is_warp_method(settings.method);
@@ -91,7 +92,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
     SR_RETURN_IF_ERROR(render_worker_->start([this](int64_t) {
       render_job_.stats = RenderStats{};
       render_job_.status = renderers_[1].render(*render_job_.source, settings_.source_eye.display,
-                                                *last_meshes_[1], out_eye_[1], &render_job_.stats);
+                                                *render_job_.mesh, *render_job_.out, &render_job_.stats);
     }));
   } else if (settings.threads == 1) {
     render_worker_.reset();
@@ -253,23 +254,30 @@ Status Retargeter::open_warp_stages() {
 }
 
 std::size_t Retargeter::pool_bytes() const {
-  std::size_t bytes = packed_.storage_bytes();
+  std::size_t bytes = 0;
+  for (const OutputFrame& out : outputs_) {
+    bytes += out.packed.storage_bytes();
+    for (const Image420& eye : out.eye) bytes += eye.storage_bytes();  // 0 for views into packed
+  }
   for (const Slot& slot : ring_)
     for (const Image420& eye : slot.eye) bytes += eye.storage_bytes();
-  for (const Image420& eye : out_eye_) bytes += eye.storage_bytes();
   return bytes;
 }
 
 std::size_t Retargeter::pool_bytes_for_source(Size stored) const {
-  std::size_t bytes = packed_.storage_bytes();
-  for (const Image420& eye : out_eye_) bytes += eye.storage_bytes();
+  std::size_t bytes = 0;
+  for (const OutputFrame& out : outputs_) {
+    bytes += out.packed.storage_bytes();
+    for (const Image420& eye : out.eye) bytes += eye.storage_bytes();
+  }
   return bytes + ring_.size() * static_cast<std::size_t>(settings_.eyes) *
                      Image420::storage_bytes_for(stored.width, stored.height);
 }
 
 void Retargeter::reset() {
   // The analysis thread finishes what it was given (bounded work); its
-  // results are dropped with the frames.
+  // results are dropped with the frames, and so is an eye rendered ahead.
+  drop_render_ahead();
   if (analysis_worker_) analysis_worker_->drain_and_restart();
   analysis_seq_ = 0;
   analysing_ = 0;
@@ -325,8 +333,8 @@ Status Retargeter::switch_output_geometry(int generation) {
 // write the packed frame and nothing is copied per frame (pack_eyes moved
 // 4.7 MB a frame at 1080p sbs, about 1 ms on the caller's thread).
 Status Retargeter::open_output_images() {
-  packed_.allocate(geometry_.packed.width, geometry_.packed.height);
-  const Size packed{packed_.width(), packed_.height()};
+  drop_render_ahead();
+  const Size packed = geometry_.packed;
   eyes_in_packed_ = !geometry_.anaglyph;
   for (int e = 0; e < geometry_.eyes; ++e) {
     const ImageRect r = eye_rect(geometry_.packing, packed, e);
@@ -334,23 +342,46 @@ Status Retargeter::open_output_images() {
     eyes_in_packed_ = eyes_in_packed_ && r.x % 2 == 0 && r.y % 2 == 0 && r.width == geometry_.eye.stored.width &&
                       r.height == geometry_.eye.stored.height;
   }
-  for (int e = 0; e < geometry_.eyes; ++e) {
-    if (eyes_in_packed_) {
-      const ImageRect r = eye_rect(geometry_.packing, packed, e);
-      uint8_t* planes[Image420::kPlanes];
-      int strides[Image420::kPlanes];
-      for (int p = 0; p < Image420::kPlanes; ++p) {
-        const int sx = p == 0 ? 0 : 1;
-        strides[p] = packed_.stride(p);
-        planes[p] = packed_.row(p, r.y >> sx) + (r.x >> sx);
+  for (OutputFrame& out : outputs_) {
+    out.packed.allocate(packed.width, packed.height);
+    for (int e = 0; e < geometry_.eyes; ++e) {
+      if (eyes_in_packed_) {
+        const ImageRect r = eye_rect(geometry_.packing, packed, e);
+        uint8_t* planes[Image420::kPlanes];
+        int strides[Image420::kPlanes];
+        for (int p = 0; p < Image420::kPlanes; ++p) {
+          const int sx = p == 0 ? 0 : 1;
+          strides[p] = out.packed.stride(p);
+          planes[p] = out.packed.row(p, r.y >> sx) + (r.x >> sx);
+        }
+        out.eye[e].wrap(r.width, r.height, planes, strides);
+      } else {
+        out.eye[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
       }
-      out_eye_[e].wrap(r.width, r.height, planes, strides);
-    } else {
-      out_eye_[e].allocate(geometry_.eye.stored.width, geometry_.eye.stored.height);
     }
+  }
+  output_next_ = 0;
+  for (int e = 0; e < geometry_.eyes; ++e) {
     SR_RETURN_IF_ERROR(renderers_[e].open(settings_.source_eye.stored, geometry_.eye.stored));
+    // The baselines' meshes depend on the geometry only.
+    if (!is_warp_method(settings_.method))
+      make_baseline_mesh(settings_.method, settings_.source_eye.display, geometry_.eye.display, &baseline_meshes_[e]);
   }
   return Status::ok();
+}
+
+void Retargeter::post_eye1_render(const Slot& slot, OutputFrame& out) {
+  const int source = geometry_.eye_source[1];
+  render_job_.source = &slot.eye[source];
+  render_job_.mesh = is_warp_method(settings_.method) ? &slot.mesh[source] : &baseline_meshes_[1];
+  render_job_.out = &out.eye[1];
+  render_worker_->post();
+}
+
+void Retargeter::drop_render_ahead() {
+  if (!render_ahead_) return;
+  render_worker_->wait_for(render_worker_->posted() - 1);
+  render_ahead_ = false;
 }
 
 Status Retargeter::input_slot(Image420** left, Image420** right) {
@@ -532,25 +563,25 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
       std::copy(q.begin(), q.end(), last_significance_[e].begin());  // same size: both from grid_spec()
       significance_pulled_ = true;
     } else {
-      make_baseline_mesh(settings_.method, settings_.source_eye.display, geometry_.eye.display, &baseline_meshes_[e]);
       last_meshes_[e] = &baseline_meshes_[e];
     }
   }
   const double t1 = platform::monotonic_seconds();
-  // With a render thread, eye 1 renders there while eye 0 renders here.
+  OutputFrame& out = outputs_[output_next_];
+  // With a render thread, eye 1 renders there while eye 0 renders here:
+  // posted now, or already by the last pull (render_ahead_).
   const bool parallel = render_worker_ && geometry_.eyes == 2;
-  if (parallel) {
-    render_job_.source = &slot.eye[geometry_.eye_source[1]];
-    render_worker_->post();
-  }
+  if (parallel && !render_ahead_) post_eye1_render(slot, out);
+  render_ahead_ = false;
   Status rendered;
   for (int e = 0; e < (parallel ? 1 : geometry_.eyes) && rendered.is_ok(); ++e) {
     // No fill per frame: open() left the eyes black and pixels no mesh covers
     // (letterbox bars) are never written, so they stay black. A pixel a warp
-    // failed to cover keeps its last value and is counted in uncovered_pixels.
+    // failed to cover keeps the value of two frames before (the output frames
+    // alternate) and is counted in uncovered_pixels.
     RenderStats render_stats;
     rendered = renderers_[e].render(slot.eye[geometry_.eye_source[e]], settings_.source_eye.display,
-                                    *last_meshes_[e], out_eye_[e], &render_stats);
+                                    *last_meshes_[e], out.eye[e], &render_stats);
     stats_.uncovered_pixels += render_stats.uncovered_pixels;
   }
   if (parallel) {
@@ -562,15 +593,12 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   SR_RETURN_IF_ERROR(rendered);
   if (geometry_.anaglyph) {
     // BT.709: the matrix of HD sources; the mix is a display convenience.
-    SR_RETURN_IF_ERROR(make_anaglyph(out_eye_[0], out_eye_[1], geometry_.anaglyph_kind, YuvMatrix::kBt709, packed_));
+    SR_RETURN_IF_ERROR(make_anaglyph(out.eye[0], out.eye[1], geometry_.anaglyph_kind, YuvMatrix::kBt709, out.packed));
   } else if (!eyes_in_packed_) {
-    pack_eyes(out_eye_[0], out_eye_[geometry_.eyes - 1], geometry_.packing, packed_);
+    pack_eyes(out.eye[0], out.eye[geometry_.eyes - 1], geometry_.packing, out.packed);
   }
-  const double t2 = platform::monotonic_seconds();
-  stats_.solve_seconds += t1 - t0;
-  stats_.render_seconds += t2 - t1;
 
-  *frame = &packed_;
+  *frame = &out.packed;
   *pts = slot.pts;
   last_source_ = &slot.eye[geometry_.eye_source[0]];
   slot.ready = false;
@@ -578,6 +606,18 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   --ring_count_;
   --ready_;
   ++stats_.frames_out;
+  output_next_ ^= 1;
+  // The next frame's eye 1, into the other output frame, if that frame is
+  // final and under the same geometry: the render thread draws it while this
+  // thread writes the frame out, takes input and renders the next eye 0
+  // (before, this thread waited for it: 1 s in 10 at 1080p).
+  if (parallel && ready_ > 0 && ring_[ring_head_].generation == geometry_generation_) {
+    post_eye1_render(ring_[ring_head_], outputs_[output_next_]);
+    render_ahead_ = true;
+  }
+  const double t2 = platform::monotonic_seconds();
+  stats_.solve_seconds += t1 - t0;
+  stats_.render_seconds += t2 - t1;
   return Status::ok();
 }
 

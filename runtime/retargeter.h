@@ -242,11 +242,19 @@ class Retargeter {
   Size pending_target_;
   OutputGeometry next_geometry_;
   int generation_ = 0, geometry_generation_ = 0;
-  WarpMesh baseline_meshes_[2];
+  WarpMesh baseline_meshes_[2];  // per output eye, made at open_output_images() (fixed per geometry)
   Renderer renderers_[2];
-  Image420 out_eye_[2];
-  Image420 packed_;
-  bool eyes_in_packed_ = false;  // out_eye_ are views into packed_ (open_output_images())
+  // Two output frames, rendered into in turn (at any thread count, so the
+  // bits are the same): the frame pull() returned stays valid until the next
+  // pull() while the render thread draws eye 1 of the next final frame into
+  // the other one (render_ahead_).
+  struct OutputFrame {
+    Image420 packed;
+    Image420 eye[2];
+  };
+  OutputFrame outputs_[2];
+  int output_next_ = 0;          // the one the next pull() renders into
+  bool eyes_in_packed_ = false;  // the eyes are views into packed (open_output_images())
   SceneCutDetector cuts_;
   std::unique_ptr<SignificanceAnalyzer> analyzer_;
   std::unique_ptr<WarpSolver> solver_;
@@ -259,12 +267,21 @@ class Retargeter {
   int analysing_ = 0;              // of those, not yet taken by take_analysed()
   // Last, so destroyed first: their threads are joined while everything
   // they use (jobs_, the ring, the analyzer, the renderers) still exists.
-  struct RenderJob {  // eye 1 of the frame being pulled, on render_worker_
+  struct RenderJob {  // eye 1 of the frame being (or next to be) pulled, on render_worker_
     const Image420* source = nullptr;
+    const WarpMesh* mesh = nullptr;
+    Image420* out = nullptr;
     RenderStats stats;
     Status status;
   };
   RenderJob render_job_;
+  // The job posted by the last pull() for the frame now at the ring's head
+  // (final, so its source and mesh do not change), into outputs_[output_next_].
+  bool render_ahead_ = false;
+  void post_eye1_render(const Slot& slot, OutputFrame& out);
+  // Waits for an eye-1 render posted ahead and forgets it: before anything
+  // its job uses (the ring, the output frames, renderers_[1]) changes.
+  void drop_render_ahead();
   std::unique_ptr<SequenceWorker> render_worker_;
   std::unique_ptr<SequenceWorker> analysis_worker_;
 };
