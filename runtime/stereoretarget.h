@@ -154,7 +154,9 @@ SR_API int sr_latency_frames(const sr_context *ctx);
 SR_API int sr_send_frame(sr_context *ctx, const sr_picture *left, const sr_picture *right);
 /* Without the copy of sr_send_frame: the context's next input eyes, to be
  * written by the caller (right untouched for mono), then committed with
- * their pts. SR_EAGAIN when full: receive first. */
+ * their pts. SR_EAGAIN when full: receive first. Receiving between the two
+ * is allowed (the pictures stay valid and are not the frame received nor its
+ * sr_source_picture), so another thread may write them meanwhile. */
 SR_API int sr_input_pictures(sr_context *ctx, sr_picture *left, sr_picture *right);
 SR_API int sr_commit_input(sr_context *ctx, int64_t pts);
 SR_API int sr_receive_frame(sr_context *ctx, sr_picture *out);

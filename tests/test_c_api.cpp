@@ -153,9 +153,12 @@ void paint(sr_picture& pic, int shift, uint8_t square) {
 }
 
 // Runs `frames` moving frames through a context, by sr_send_frame (a copy)
-// or by writing into sr_input_pictures (no copy); returns every output luma
-// byte, in order.
-std::vector<uint8_t> run_frames(const sr_settings& s, int frames, bool zero_copy, sr_stats* stats = nullptr) {
+// or by writing into sr_input_pictures (no copy; with receive_between, the
+// frames that are final are received between sr_input_pictures and the
+// writing, as the command-line program does while another thread writes);
+// returns every output luma byte, in order.
+std::vector<uint8_t> run_frames(const sr_settings& s, int frames, bool zero_copy, sr_stats* stats = nullptr,
+                                bool receive_between = false) {
   sr_context* ctx = nullptr;
   EXPECT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
   if (!ctx) return {};
@@ -171,6 +174,7 @@ std::vector<uint8_t> run_frames(const sr_settings& s, int frames, bool zero_copy
       int rc;
       while ((rc = sr_input_pictures(ctx, &left, &right)) == SR_EAGAIN) take();
       EXPECT_EQ(rc, SR_OK) << sr_error_message(ctx);
+      if (receive_between) take();
       EXPECT_EQ(left.width, s.eye_width);
       paint(left, i, 230);
       paint(right, i + 3, 230);
@@ -216,9 +220,14 @@ TEST(CApi, FloatingWithWindowSettingsAndTheNoCopyInputGiveTheSameBits) {
   EXPECT_GT(copied.iterations_total, 0);
   EXPECT_EQ(direct.windows, copied.windows);
   EXPECT_EQ(direct.iterations_total, copied.iterations_total);
-  // Two threads render the eyes: the same bits.
+  // Receiving while the lent pictures are being written changes nothing.
+  EXPECT_TRUE(run_frames(s, 20, true, nullptr, true) == a);
+  // Two threads render the eyes (eye 1 of the next final frame ahead, into
+  // the other output frame): the same bits.
   s.threads = 2;
   EXPECT_TRUE(run_frames(s, 20, true) == a);
+  EXPECT_TRUE(run_frames(s, 20, true, nullptr, true) == a);
+  EXPECT_TRUE(run_frames(s, 20, false) == a);
   // The linear method differs from the warp on this content.
   s.method = "linear";
   EXPECT_FALSE(run_frames(s, 20, true) == a);

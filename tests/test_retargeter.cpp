@@ -2,6 +2,8 @@
 // the latency it states; scenes are solved on their own.
 #include <gtest/gtest.h>
 
+#include <map>
+
 #include "runtime/retargeter.h"
 #include "tools/sample/sample_generator.h"
 
@@ -102,6 +104,105 @@ TEST(Retargeter, FixedMethodToo) {
   const RunResult r = run_clip(Method::kFixed, 40, 0, 2.0, 16, 4);
   EXPECT_EQ(r.frames_out, 40);
   EXPECT_LE(r.max_wait, 15);
+}
+
+uint64_t hash_frame(const Image420& f) {
+  uint64_t h = 1469598103934665603ull;  // FNV-1a over every plane's rows
+  for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int y = 0; y < f.plane_height(p); ++y)
+      for (int x = 0; x < f.plane_width(p); ++x) h = (h ^ f.row(p, y)[x]) * 1099511628211ull;
+  return h;
+}
+
+// With two threads, eye 1 of the next final frame renders ahead into the
+// other output frame: the frame pull() returned must stay as it was until
+// the next pull (it is checked again just before it), a reset() with a
+// render ahead pending drops it, and every frame has the bits of one thread.
+std::map<int64_t, uint64_t> run_with_reset(int threads) {
+  sample::SampleSettings s;
+  s.eye_size = {320, 180};
+  s.frames = 50;
+  s.objects = 3;
+  s.pan_px_per_frame = 1.5;
+  s.seed = 5;
+  sample::SampleGenerator gen;
+  EXPECT_TRUE(gen.open(s).is_ok());
+  RetargetSettings settings;
+  settings.eyes = 2;
+  settings.source_eye = EyeGeometry{{320, 180}, {320, 180}};
+  settings.target_eye_display = {240, 180};
+  settings.method = Method::kFloating;
+  settings.window = 8;
+  settings.stride = 4;
+  settings.threads = threads;
+  Retargeter r;
+  EXPECT_TRUE(r.open(settings).is_ok());
+  std::map<int64_t, uint64_t> hashes;  // by pts
+  const Image420* last = nullptr;
+  uint64_t last_hash = 0;
+  auto drain = [&] {
+    const Image420* out = nullptr;
+    int64_t pts = 0;
+    for (;;) {
+      if (last) {
+        EXPECT_EQ(hash_frame(*last), last_hash) << "the frame pulled changed before the next pull";
+      }
+      if (!r.pull(&out, &pts).is_ok()) return;
+      last = out;
+      last_hash = hash_frame(*out);
+      hashes[pts] = last_hash;
+    }
+  };
+  for (int t = 0; t < 50; ++t) {
+    if (t == 30) {
+      // A seek: frames 22.. are final or held (a render ahead may be pending).
+      r.reset();
+      last = nullptr;
+    }
+    EXPECT_TRUE(gen.render(t).is_ok());
+    Image420 *left = nullptr, *right = nullptr;
+    Status st = r.input_slot(&left, &right);
+    if (st.is_again()) {
+      drain();
+      st = r.input_slot(&left, &right);
+    }
+    EXPECT_TRUE(st.is_ok()) << st.message();
+    copy_rect(gen.stored_eye(0), ImageRect{0, 0, 320, 180}, *left);
+    copy_rect(gen.stored_eye(1), ImageRect{0, 0, 320, 180}, *right);
+    EXPECT_TRUE(r.commit_input(t).is_ok());
+    // Pull one frame per frame fed (as the command-line program does), so a
+    // final frame waits in the ring while the next is fed.
+    const Image420* out = nullptr;
+    int64_t pts = 0;
+    if (last) {
+        EXPECT_EQ(hash_frame(*last), last_hash) << "the frame pulled changed before the next pull";
+      }
+    if (r.pull(&out, &pts).is_ok()) {
+      last = out;
+      last_hash = hash_frame(*out);
+      hashes[pts] = last_hash;
+    }
+  }
+  EXPECT_TRUE(r.flush().is_ok());
+  drain();
+  return hashes;
+}
+
+TEST(Retargeter, RenderAheadKeepsThePulledFrameAndTheBitsOfOneThread) {
+  const std::map<int64_t, uint64_t> one = run_with_reset(1);
+  const std::map<int64_t, uint64_t> two = run_with_reset(2);
+  // Which frames before the reset were final and pulled by then depends on
+  // the analysis thread's timing; each of them has one thread's bits, and so
+  // does every frame after the reset (all of them come out).
+  for (const auto& [pts, hash] : two) {
+    ASSERT_TRUE(one.count(pts)) << "frame " << pts;
+    EXPECT_EQ(hash, one.at(pts)) << "frame " << pts;
+  }
+  for (int64_t pts = 30; pts < 50; ++pts) {
+    EXPECT_TRUE(one.count(pts)) << "frame " << pts;
+    EXPECT_TRUE(two.count(pts)) << "frame " << pts;
+  }
+  EXPECT_GE(one.size(), 20u + 8u);
 }
 
 }  // namespace
