@@ -1,12 +1,15 @@
 #include "io/video_writer.h"
 
+#include <sys/uio.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <climits>
 #include <cstdio>
 #include <cstring>
 #include <string_view>
+#include <vector>
 
 #include "io/av_util.h"
 
@@ -80,7 +83,17 @@ struct VideoWriter::Impl {
   int afill = 0;
   int64_t audio_samples_sent = 0;
 
+  // "-" (y4m to standard output): libav writes the stream header, then each
+  // frame goes out by writev straight from the caller's planes. Through the
+  // muxer a 1080p frame was copied twice (into vframe, then into avio's
+  // buffer: 2% of a floating run's CPU, on the caller's thread) and written
+  // 32 KB at a time. The bytes are the muxer's (tests/test_cli.cpp).
+  int direct_fd = -1;
+  std::vector<iovec> iov;  // "FRAME\n" and a row or a plane each; sized at open
+
   ~Impl() { release(true); }
+
+  Status write_direct(const Image420& frame);
 
   // Frees everything; removes the partial output when `remove_partial`.
   void release(bool remove_partial) {
@@ -104,6 +117,7 @@ struct VideoWriter::Impl {
     video_frame_duration = 0;
     afill = 0;
     audio_samples_sent = 0;
+    direct_fd = -1;
   }
 
   Status libav_error(const std::string& what, int err) const {
@@ -363,6 +377,52 @@ Status VideoWriter::open(const WriterSettings& settings) {
   av_dict_free(&opts);
   if (ret < 0) return fail(io_error("cannot write the header of '" + settings.path + "': " + av::error_string(ret)));
   m.header_written = true;
+  if (m.container == Container::kY4m && settings.path == "-" && !m.sws) {
+    avio_flush(m.fc->pb);
+    if (m.fc->pb->error < 0)
+      return fail(io_error("cannot write the header of '" + settings.path + "': " + av::error_string(m.fc->pb->error)));
+    m.direct_fd = STDOUT_FILENO;
+    m.iov.resize(1 + static_cast<std::size_t>(settings.size.height) + 2 * ((settings.size.height + 1) / 2));
+  }
+  return Status::ok();
+}
+
+// yuv4mpegpipe's packet as it writes it: "FRAME\n", then the rows of Y, U
+// and V (plane width bytes each), one writev per IOV_MAX pieces; partial
+// writes and EINTR resume where they stopped.
+Status VideoWriter::Impl::write_direct(const Image420& frame) {
+  static const char kFrameTag[] = "FRAME\n";
+  std::size_t n = 0;
+  iov[n++] = iovec{const_cast<char*>(kFrameTag), sizeof(kFrameTag) - 1};
+  for (int p = 0; p < Image420::kPlanes; ++p) {
+    const int w = frame.plane_width(p), h = frame.plane_height(p);
+    if (frame.stride(p) == w) {  // one piece for the whole plane
+      iov[n++] = iovec{const_cast<uint8_t*>(frame.data(p)), static_cast<std::size_t>(w) * h};
+    } else {
+      for (int r = 0; r < h; ++r) iov[n++] = iovec{const_cast<uint8_t*>(frame.row(p, r)), static_cast<std::size_t>(w)};
+    }
+  }
+  iovec* piece = iov.data();
+  std::size_t left = n;
+  while (left > 0) {
+    const int count = static_cast<int>(std::min<std::size_t>(left, IOV_MAX));
+    const ssize_t wrote = ::writev(direct_fd, piece, count);
+    if (wrote < 0) {
+      if (errno == EINTR) continue;
+      return io_error("cannot write '" + final_path + "': " + std::strerror(errno));
+    }
+    // Skip what was written: whole pieces, then into the next.
+    std::size_t done = static_cast<std::size_t>(wrote);
+    while (left > 0 && done >= piece->iov_len) {
+      done -= piece->iov_len;
+      ++piece;
+      --left;
+    }
+    if (left > 0 && done > 0) {
+      piece->iov_base = static_cast<char*>(piece->iov_base) + done;
+      piece->iov_len -= done;
+    }
+  }
   return Status::ok();
 }
 
@@ -375,6 +435,10 @@ Status VideoWriter::write_video(const Image420& frame, int64_t pts) {
   if (m.last_video_pts != AV_NOPTS_VALUE && pts <= m.last_video_pts)
     return invalid_argument("write_video: pts " + std::to_string(pts) + " does not increase (previous " +
                             std::to_string(m.last_video_pts) + ")");
+  if (m.direct_fd >= 0) {
+    m.last_video_pts = pts;
+    return m.write_direct(frame);
+  }
   // Allocates only if the encoder still holds the previous picture.
   int ret = av_frame_make_writable(m.vframe);
   if (ret < 0) return {StatusCode::kNoMemory, "cannot get a writable frame for '" + m.final_path + "'"};

@@ -1,5 +1,6 @@
 #include "runtime/file_pipeline.h"
 
+#include <algorithm>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
@@ -146,12 +147,17 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   const bool two_files = cl.inputs.size() == 2;
 
   // --- inputs
+  // The decoder's own threads: only those beyond the two the retargeter
+  // fills. With --threads 2 the decoder runs on the decode stage's thread
+  // alone: libav's frame threads on top of it cost 5% more CPU in all (1080p
+  // sbs, both cores busy) for no overlap that was missing.
+  const int decoder_threads = std::max(1, cl.threads - 2);
   VideoReader readers[2];
-  SR_RETURN_IF_ERROR(readers[0].open(cl.inputs[0], cl.threads));
+  SR_RETURN_IF_ERROR(readers[0].open(cl.inputs[0], decoder_threads));
   const VideoStreamInfo& info = readers[0].info();
   StereoLayout layout = StereoLayout::kMono;
   if (two_files) {
-    SR_RETURN_IF_ERROR(readers[1].open(cl.inputs[1], cl.threads));
+    SR_RETURN_IF_ERROR(readers[1].open(cl.inputs[1], decoder_threads));
     const VideoStreamInfo& right = readers[1].info();
     if (!(right.size == info.size))
       return invalid_argument("the left and right inputs differ in size (" + size_text(info.size) + " and " +

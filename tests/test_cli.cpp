@@ -173,6 +173,24 @@ TEST(Cli, Y4mPipeReadsBackInFfprobe) {
   EXPECT_EQ(j["streams"][0]["width"], 480);
   EXPECT_EQ(j["streams"][0]["height"], 720);
   EXPECT_EQ(j["streams"][0]["nb_read_frames"], "6");
+  // The pipe is written by writev from the frame's planes (io/video_writer.cpp),
+  // a file through libav's muxer: the same bytes. 480 px: rows one by one
+  // (padded chroma stride); 1536 px: whole planes.
+  auto r2 = retarget("-i " + in + " --aspect 4:3 -o " + dir + "/file.y4m --quiet");
+  ASSERT_EQ(r2.exit_code, 0) << r2.stderr_text;
+  EXPECT_EQ(run("cmp " + dir + "/pipe.y4m " + dir + "/file.y4m").exit_code, 0);
+  const std::string wide = make_sample(dir, "--size 1024x576 --frames 3 --layout sbs", "wide.mkv");
+  r2 = run(bin("stereoretarget") + " -i " + wide + " --aspect 4:3 --method floating -o - --quiet > " + dir + "/wpipe.y4m");
+  ASSERT_EQ(r2.exit_code, 0) << r2.stderr_text;
+  r2 = retarget("-i " + wide + " --aspect 4:3 --method floating -o " + dir + "/wfile.y4m --quiet");
+  ASSERT_EQ(r2.exit_code, 0) << r2.stderr_text;
+  EXPECT_EQ(run("cmp " + dir + "/wpipe.y4m " + dir + "/wfile.y4m").exit_code, 0);
+  EXPECT_EQ(run("head -c 10 " + dir + "/wpipe.y4m").stdout_text, "YUV4MPEG2 ");
+  // A reader that goes away: one error line and a failure, not a silent end.
+  r2 = run("(" + bin("stereoretarget") + " -i " + in + " --aspect 4:3 -o - --quiet; echo $? > " + dir +
+           "/rc) | head -c 100 > /dev/null");
+  EXPECT_EQ(run("cat " + dir + "/rc").stdout_text, "1\n");
+  EXPECT_EQ(r2.stderr_text, "stereoretarget: error: cannot write '-': Broken pipe\n");
 }
 
 TEST(Cli, StandardInputIsAnInput) {
