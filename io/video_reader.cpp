@@ -191,6 +191,33 @@ struct VideoReader::Impl {
     return Status::ok();
   }
 
+  // Hands m.frame out: its reference into `keep` when it is already ours
+  // (yuv420p at the stream's size, positive strides), else converted into
+  // `out`; stamps its pts.
+  Status deliver(Image420& out, int64_t* pts, AVFrame* keep, Image420* view) {
+    const AVPixelFormat fmt = static_cast<AVPixelFormat>(frame->format);
+    if (keep && frame->width == info.size.width && frame->height == info.size.height &&
+        (fmt == AV_PIX_FMT_YUV420P || fmt == AV_PIX_FMT_YUVJ420P) && frame->linesize[0] > 0 &&
+        frame->linesize[1] > 0 && frame->linesize[2] > 0) {
+      stamp(pts);
+      av_frame_unref(keep);
+      av_frame_move_ref(keep, frame);
+      uint8_t* planes[Image420::kPlanes] = {keep->data[0], keep->data[1], keep->data[2]};
+      const int strides[Image420::kPlanes] = {keep->linesize[0], keep->linesize[1], keep->linesize[2]};
+      view->wrap(info.size.width, info.size.height, planes, strides);
+      return Status::ok();
+    }
+    Status s = convert(out);
+    if (s.is_ok()) stamp(pts);
+    av_frame_unref(frame);
+    if (view) {
+      uint8_t* planes[Image420::kPlanes] = {out.data(0), out.data(1), out.data(2)};
+      const int strides[Image420::kPlanes] = {out.stride(0), out.stride(1), out.stride(2)};
+      view->wrap(out.width(), out.height(), planes, strides);
+    }
+    return s;
+  }
+
   void stamp(int64_t* pts) {
     int64_t t = frame->best_effort_timestamp;
     if (t == AV_NOPTS_VALUE) t = last_pts == AV_NOPTS_VALUE ? 0 : last_pts + frame_duration;
@@ -321,7 +348,9 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
   return Status::ok();
 }
 
-Status VideoReader::read_video(Image420& out, int64_t* pts) {
+Status VideoReader::read_video(Image420& out, int64_t* pts) { return read_video(out, pts, nullptr, nullptr); }
+
+Status VideoReader::read_video(Image420& out, int64_t* pts, AVFrame* keep, Image420* view) {
   Impl& m = *impl_;
   if (!m.fc) return invalid_argument("read_video: the reader is not open");
   if (out.width() != m.info.size.width || out.height() != m.info.size.height)
@@ -331,10 +360,7 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
   if (m.frame_held) {
     if (m.reconfigure_pending()) return Status(StatusCode::kReconfigure, "frame size or stereo layout changed");
     m.frame_held = false;
-    Status s = m.convert(out);
-    if (s.is_ok()) m.stamp(pts);
-    av_frame_unref(m.frame);
-    return s;
+    return m.deliver(out, pts, keep, view);
   }
   const Status next = m.next_frame();
   if (!next.is_ok()) return next;
@@ -349,10 +375,7 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) {
     m.frame_held = true;
     return Status(StatusCode::kReconfigure, "frame size or stereo layout changed");
   }
-  Status s = m.convert(out);
-  if (s.is_ok()) m.stamp(pts);
-  av_frame_unref(m.frame);
-  return s;
+  return m.deliver(out, pts, keep, view);
 }
 
 // Decodes until m.frame holds the next frame (counted in frames_decoded):

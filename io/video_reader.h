@@ -15,6 +15,7 @@
 #include "runtime/status.h"
 
 struct AVPacket;
+struct AVFrame;
 struct AVCodecParameters;
 
 namespace sr {
@@ -39,6 +40,12 @@ class VideoReader {
   // or an error (a truncated or corrupt stream that decodes nothing more).
   // Audio packets met while demuxing are kept in a fixed ring (see below).
   Status read_video(Image420& out, int64_t* pts);
+  // The same without the copy when the frame is already yuv420p at
+  // info().size (what a decoder of such a stream gives): the decoded frame's
+  // reference moves into `keep` (unreferenced first) and `view` wraps its
+  // planes, valid until `keep` is unreferenced. Any other frame is
+  // converted into `out` as read_video does, and `view` wraps `out`.
+  Status read_video(Image420& out, int64_t* pts, AVFrame* keep, Image420* view);
 
   // Frame size changes. By default a frame of another size than the first is
   // fitted into info().size (refitted_frames). With report_size_changes(true)

@@ -8,6 +8,7 @@
 
 extern "C" {
 #include <libavcodec/packet.h>
+#include <libavutil/frame.h>
 }
 
 namespace sr {
@@ -19,6 +20,8 @@ constexpr int kAudioRing = 1024;
 
 DecodeStage::~DecodeStage() {
   stop();
+  for (Frame& f : ring_)
+    for (AVFrame*& r : f.ref) av_frame_free(&r);
   for (AVPacket*& p : audio_ring_) av_packet_free(&p);
   av_packet_free(&scratch_packet_);
 }
@@ -28,10 +31,17 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
   count_ = count;
   threaded_ = threaded;
   const Size size = readers[0].info().size;
+  for (Frame& f : ring_)
+    for (AVFrame*& r : f.ref) av_frame_free(&r);
   ring_.clear();
   ring_.resize(threaded ? depth : 1);
+  // The decoder's pictures are held, not copied (VideoReader::read_video with
+  // a keep frame): the ring's depth more of them live in libav's pool.
   for (Frame& f : ring_)
-    for (int i = 0; i < count; ++i) f.image[i].allocate(size.width, size.height);
+    for (int i = 0; i < count; ++i) {
+      f.storage[i].allocate(size.width, size.height);
+      if (!(f.ref[i] = av_frame_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
+    }
   audio_ring_.assign(kAudioRing, nullptr);
   for (AVPacket*& p : audio_ring_)
     if (!(p = av_packet_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
@@ -44,10 +54,10 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
 }
 
 Status DecodeStage::decode_one(Frame* frame) {
-  Status s = readers_[0].read_video(frame->image[0], &frame->pts);
+  Status s = readers_[0].read_video(frame->storage[0], &frame->pts, frame->ref[0], &frame->image[0]);
   if (s.is_ok() && count_ == 2) {
     int64_t right_pts = 0;
-    s = readers_[1].read_video(frame->image[1], &right_pts);
+    s = readers_[1].read_video(frame->storage[1], &right_pts, frame->ref[1], &frame->image[1]);
     if (s.is_eof()) right_ended_first_ = true;
   }
   return s;
@@ -146,9 +156,16 @@ Status DecodeStage::next(const Frame** frame) {
 }
 
 void DecodeStage::release() {
-  if (!threaded_) return;
+  if (!threaded_) {
+    // The decoder's picture goes back to its pool now, not at the next decode.
+    for (AVFrame* r : ring_[0].ref)
+      if (r) av_frame_unref(r);
+    return;
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (!holding_) return;
+  for (AVFrame* r : ring_[head_].ref)
+    if (r) av_frame_unref(r);
   holding_ = false;
   head_ = (head_ + 1) % static_cast<int>(ring_.size());
   --filled_;
@@ -188,9 +205,11 @@ Status DecodeStage::resume() {
   if (thread_.joinable()) thread_.join();
   const Size size = readers_[0].info().size;
   for (Frame& f : ring_)
-    for (int i = 0; i < count_; ++i)
-      if (f.image[i].width() != size.width || f.image[i].height() != size.height)
-        f.image[i].allocate(size.width, size.height);
+    for (int i = 0; i < count_; ++i) {
+      if (f.ref[i]) av_frame_unref(f.ref[i]);
+      if (f.storage[i].width() != size.width || f.storage[i].height() != size.height)
+        f.storage[i].allocate(size.width, size.height);
+    }
   head_ = filled_ = 0;
   holding_ = done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();

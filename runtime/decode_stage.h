@@ -22,14 +22,20 @@
 #include "runtime/status.h"
 
 struct AVPacket;
+struct AVFrame;
 
 namespace sr {
 
 class DecodeStage {
  public:
   struct Frame {
-    Image420 image[2];  // image[1] only with two inputs (the right eye)
+    // What the consumer reads: image[1] only with two inputs (the right
+    // eye). Views, either of the decoder's own picture (ref, no copy: the
+    // usual case) or of storage (a frame that had to be converted).
+    Image420 image[2];
     int64_t pts = 0;
+    Image420 storage[2];               // allocated at open
+    AVFrame* ref[2] = {nullptr, nullptr};  // released by release()
   };
 
   DecodeStage() = default;
@@ -59,7 +65,7 @@ class DecodeStage {
   // Bytes of the decoded-frame ring.
   std::size_t pool_bytes() const {
     std::size_t bytes = 0;
-    for (const Frame& f : ring_) bytes += f.image[0].storage_bytes() + f.image[1].storage_bytes();
+    for (const Frame& f : ring_) bytes += f.storage[0].storage_bytes() + f.storage[1].storage_bytes();
     return bytes;
   }
   // What pool_bytes() becomes when resume() resizes the ring to `size`.
