@@ -5,13 +5,14 @@
 # each, and their ratio (timings on a shared machine are noisy: compare
 # within one run).
 #   tools/bench-vs-ffmpeg.sh [--method M] [--frames N] [--repeat R] [--threads T] [--steady N2]
-# --steady N2 also times both on an N2-frame clip (N2 > N) of the same
-# content, and splits each tool's time into startup and steady state: the
-# steady rate is (N2 - N) / (t2 - t), the startup t - N / rate. A short
-# clip weighs our open() (the window's frame pools) more than ffmpeg's.
+# It also times both on an N2-frame clip (N2 > N; by default 5 N, --steady 0
+# skips it) of the same content, and splits each tool's time into startup
+# and steady state: the steady rate is (N2 - N) / (t2 - t), the startup
+# t - N / rate. The steady rate is a player's: a film plays for an hour, and
+# a short clip weighs the start-up (process, libav, the frame pools) heavily.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-method=linear frames=120 repeat=3 threads=1 steady=0
+method=linear frames=120 repeat=3 threads=1 steady=auto
 while [ $# -gt 0 ]; do
   case "$1" in
     --method) method=$2; shift 2 ;;
@@ -61,6 +62,7 @@ report() {  # CLIP FRAMES
   printf 'ratio (ours / ffmpeg)          %7.2f\n' "$(awk -v a="$f" -v b="$o" 'BEGIN {print a / b}')"
 }
 
+[ "$steady" = auto ] && steady=$((5 * frames))
 clip=$(clip_of "$frames")
 run_pair "$clip"
 report "$clip" "$frames"
