@@ -2,6 +2,7 @@
 // the latency it states; scenes are solved on their own.
 #include <gtest/gtest.h>
 
+#include <functional>
 #include <map>
 
 #include "runtime/retargeter.h"
@@ -15,6 +16,21 @@ struct RunResult {
   int max_wait = 0;  // commits between a frame's commit and its pull
   RetargetStats stats;
 };
+
+// Writes the generator's current frame into the retargeter's next slot
+// (draining first when the ring is full) and leaves it to be committed.
+void fill_slot(Retargeter& r, sample::SampleGenerator& gen, const std::function<void()>& drain) {
+  Image420 *left = nullptr, *right = nullptr;
+  Status st = r.input_slot(&left, &right);
+  if (st.is_again()) {
+    drain();
+    st = r.input_slot(&left, &right);
+  }
+  ASSERT_TRUE(st.is_ok()) << st.message();
+  const Size eye{gen.stored_eye(0).width(), gen.stored_eye(0).height()};
+  copy_rect(gen.stored_eye(0), ImageRect{0, 0, eye.width, eye.height}, *left);
+  copy_rect(gen.stored_eye(1), ImageRect{0, 0, eye.width, eye.height}, *right);
+}
 
 RunResult run_clip(Method method, int frames, int cuts, double pan, int window = 30, int stride = 8) {
   sample::SampleSettings s;
@@ -52,15 +68,7 @@ RunResult run_clip(Method method, int frames, int cuts, double pan, int window =
   };
   for (int t = 0; t < frames; ++t) {
     EXPECT_TRUE(gen.render(t).is_ok());
-    Image420 *left = nullptr, *right = nullptr;
-    Status st = r.input_slot(&left, &right);
-    if (st.is_again()) {
-      drain();
-      st = r.input_slot(&left, &right);
-    }
-    EXPECT_TRUE(st.is_ok()) << st.message();
-    copy_rect(gen.stored_eye(0), ImageRect{0, 0, 320, 180}, *left);
-    copy_rect(gen.stored_eye(1), ImageRect{0, 0, 320, 180}, *right);
+    fill_slot(r, gen, drain);
     committed_at.push_back(commits++);
     EXPECT_TRUE(r.commit_input(t).is_ok());
     drain();
@@ -140,48 +148,34 @@ std::map<int64_t, uint64_t> run_with_reset(int threads) {
   std::map<int64_t, uint64_t> hashes;  // by pts
   const Image420* last = nullptr;
   uint64_t last_hash = 0;
-  auto drain = [&] {
+  auto pull_one = [&] {
+    if (last) {
+      EXPECT_EQ(hash_frame(*last), last_hash) << "the frame pulled changed before the next pull";
+    }
     const Image420* out = nullptr;
     int64_t pts = 0;
-    for (;;) {
-      if (last) {
-        EXPECT_EQ(hash_frame(*last), last_hash) << "the frame pulled changed before the next pull";
-      }
-      if (!r.pull(&out, &pts).is_ok()) return;
-      last = out;
-      last_hash = hash_frame(*out);
-      hashes[pts] = last_hash;
+    if (!r.pull(&out, &pts).is_ok()) return false;
+    last = out;
+    last_hash = hash_frame(*out);
+    hashes[pts] = last_hash;
+    return true;
+  };
+  auto drain = [&] {
+    while (pull_one()) {
     }
   };
   for (int t = 0; t < 50; ++t) {
     if (t == 30) {
-      // A seek: frames 22.. are final or held (a render ahead may be pending).
+      // A seek, with frames held (and a render ahead likely pending).
       r.reset();
       last = nullptr;
     }
     EXPECT_TRUE(gen.render(t).is_ok());
-    Image420 *left = nullptr, *right = nullptr;
-    Status st = r.input_slot(&left, &right);
-    if (st.is_again()) {
-      drain();
-      st = r.input_slot(&left, &right);
-    }
-    EXPECT_TRUE(st.is_ok()) << st.message();
-    copy_rect(gen.stored_eye(0), ImageRect{0, 0, 320, 180}, *left);
-    copy_rect(gen.stored_eye(1), ImageRect{0, 0, 320, 180}, *right);
+    fill_slot(r, gen, drain);
     EXPECT_TRUE(r.commit_input(t).is_ok());
-    // Pull one frame per frame fed (as the command-line program does), so a
-    // final frame waits in the ring while the next is fed.
-    const Image420* out = nullptr;
-    int64_t pts = 0;
-    if (last) {
-        EXPECT_EQ(hash_frame(*last), last_hash) << "the frame pulled changed before the next pull";
-      }
-    if (r.pull(&out, &pts).is_ok()) {
-      last = out;
-      last_hash = hash_frame(*out);
-      hashes[pts] = last_hash;
-    }
+    // One frame pulled per frame fed (as the command-line program does), so
+    // a final frame waits in the ring while the next is fed.
+    pull_one();
   }
   EXPECT_TRUE(r.flush().is_ok());
   drain();
