@@ -32,6 +32,19 @@ void fill_slot(Retargeter& r, sample::SampleGenerator& gen, const std::function<
   copy_rect(gen.stored_eye(1), ImageRect{0, 0, eye.width, eye.height}, *right);
 }
 
+// A 320x180 stereo source retargeted to 240x180 eyes.
+RetargetSettings small_settings(Method method, int window, int stride, int threads = 1) {
+  RetargetSettings settings;
+  settings.eyes = 2;
+  settings.source_eye = EyeGeometry{{320, 180}, {320, 180}};
+  settings.target_eye_display = {240, 180};
+  settings.method = method;
+  settings.window = window;
+  settings.stride = stride;
+  settings.threads = threads;
+  return settings;
+}
+
 RunResult run_clip(Method method, int frames, int cuts, double pan, int window = 30, int stride = 8) {
   sample::SampleSettings s;
   s.eye_size = {320, 180};
@@ -43,15 +56,8 @@ RunResult run_clip(Method method, int frames, int cuts, double pan, int window =
   sample::SampleGenerator gen;
   EXPECT_TRUE(gen.open(s).is_ok());
 
-  RetargetSettings settings;
-  settings.eyes = 2;
-  settings.source_eye = EyeGeometry{{320, 180}, {320, 180}};
-  settings.target_eye_display = {240, 180};
-  settings.method = method;
-  settings.window = window;
-  settings.stride = stride;
   Retargeter r;
-  EXPECT_TRUE(r.open(settings).is_ok());
+  EXPECT_TRUE(r.open(small_settings(method, window, stride)).is_ok());
   RunResult result;
   std::vector<int64_t> committed_at;
   int64_t commits = 0;
@@ -135,16 +141,8 @@ std::map<int64_t, uint64_t> run_with_reset(int threads) {
   s.seed = 5;
   sample::SampleGenerator gen;
   EXPECT_TRUE(gen.open(s).is_ok());
-  RetargetSettings settings;
-  settings.eyes = 2;
-  settings.source_eye = EyeGeometry{{320, 180}, {320, 180}};
-  settings.target_eye_display = {240, 180};
-  settings.method = Method::kFloating;
-  settings.window = 8;
-  settings.stride = 4;
-  settings.threads = threads;
   Retargeter r;
-  EXPECT_TRUE(r.open(settings).is_ok());
+  EXPECT_TRUE(r.open(small_settings(Method::kFloating, 8, 4, threads)).is_ok());
   std::map<int64_t, uint64_t> hashes;  // by pts
   const Image420* last = nullptr;
   uint64_t last_hash = 0;
