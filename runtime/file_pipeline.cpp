@@ -149,8 +149,9 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   // --- inputs
   // The decoder's own threads: only those beyond the two the retargeter
   // fills. With --threads 2 the decoder runs on the decode stage's thread
-  // alone: libav's frame threads on top of it cost 5% more CPU in all (1080p
-  // sbs, both cores busy) for no overlap that was missing.
+  // alone: the run is CPU-bound on both cores (1080p sbs floating), so
+  // libav's frame threads on top add no overlap, only their hand-offs and
+  // per-thread contexts (peak RSS 442 -> 438 MiB without them).
   const int decoder_threads = std::max(1, cl.threads - 2);
   VideoReader readers[2];
   SR_RETURN_IF_ERROR(readers[0].open(cl.inputs[0], decoder_threads));
@@ -498,22 +499,24 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     int64_t pts = 0;
     Status drained;
     if (s.is_ok()) {
-      platform::ProjectScope scope;
-      pts = decoded->pts;
-      input_copy.decoded = decoded;
-      view_of(left_picture, &input_copy.left);
-      if (settings.eyes == 2) view_of(right_picture, &input_copy.right);
+      {
+        platform::ProjectScope scope;
+        pts = decoded->pts;
+        input_copy.decoded = decoded;
+        view_of(left_picture, &input_copy.left);
+        if (settings.eyes == 2) view_of(right_picture, &input_copy.right);
+        if (copy_beside) input_copier.post();
+        else copy_input();
+      }
+      clock.decode += platform::monotonic_seconds() - t0;
       if (copy_beside) {
-        input_copier.post();
-        clock.decode += platform::monotonic_seconds() - t0;
+        // Outside the scope: the sink's libav calls are not project code.
         drained = drain_output(1);  // no return before the wait: the copy uses the views
         const double t1 = platform::monotonic_seconds();
         input_copier.wait_for(input_copier.posted() - 1);
         clock.decode += platform::monotonic_seconds() - t1;
-      } else {
-        copy_input();
-        clock.decode += platform::monotonic_seconds() - t0;
       }
+      platform::ProjectScope scope;
       decode.release();
     } else {
       clock.decode += platform::monotonic_seconds() - t0;

@@ -113,6 +113,25 @@ TEST_P(EveryMethod, SampleToFourThreeKeepsFramesAudioAndStereoTag) {
 
 INSTANTIATE_TEST_SUITE_P(Methods, EveryMethod, ::testing::Values("floating", "fixed", "linear", "crop", "letterbox"));
 
+// The steady state makes no allocation of the project's own at either thread
+// count, into an encoder with audio; libav's and x264's own (the sink's
+// writes, which at --threads 2 happen while the input copy runs) are not
+// charged to the project.
+TEST(Cli, NoSteadyStateAllocationAtOneOrTwoThreads) {
+  const std::string dir = test::scratch_dir();
+  // More frames than the latency (W + S = 38), so frames are written while
+  // the input still flows.
+  const std::string in = make_sample(dir, "--size 320x180 --frames 80 --fps 30 --layout sbs --audio --pan 1");
+  for (const char* threads : {"1", "2"}) {
+    const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --threads " + threads + " -o " + dir +
+                            "/out.mkv --stats-json " + dir + "/stats.json");
+    ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+    const json stats = json::parse(test::read_file(dir + "/stats.json"));
+    EXPECT_EQ(stats["frames"], 80);
+    EXPECT_EQ(stats["steady_state_allocations"], 0) << "threads " << threads;
+  }
+}
+
 TEST(Cli, OutputSizesFollowTheAspectRules) {
   const std::string dir = test::scratch_dir();
   const std::string in = make_sample(dir, "--size 640x360 --frames 3 --layout sbs");
