@@ -1,5 +1,6 @@
 #include "io/video_writer.h"
 
+#include <poll.h>
 #include <sys/uio.h>
 #include <unistd.h>
 
@@ -409,6 +410,13 @@ Status VideoWriter::Impl::write_direct(const Image420& frame) {
     const ssize_t wrote = ::writev(direct_fd, piece, count);
     if (wrote < 0) {
       if (errno == EINTR) continue;
+      if (errno == EAGAIN || errno == EWOULDBLOCK) {
+        // A non-blocking standard output (set by whoever shares it): wait
+        // until the reader takes some, as libav's pipe protocol does.
+        pollfd pfd{direct_fd, POLLOUT, 0};
+        ::poll(&pfd, 1, 100);
+        continue;
+      }
       return io_error("cannot write '" + final_path + "': " + std::strerror(errno));
     }
     // Skip what was written: whole pieces, then into the next.
