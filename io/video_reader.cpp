@@ -202,9 +202,7 @@ struct VideoReader::Impl {
       stamp(pts);
       av_frame_unref(keep);
       av_frame_move_ref(keep, frame);
-      uint8_t* planes[Image420::kPlanes] = {keep->data[0], keep->data[1], keep->data[2]};
-      const int strides[Image420::kPlanes] = {keep->linesize[0], keep->linesize[1], keep->linesize[2]};
-      view->wrap(info.size.width, info.size.height, planes, strides);
+      view->wrap(info.size.width, info.size.height, keep->data, keep->linesize);  // planes 0-2
       return Status::ok();
     }
     Status s = convert(out);

@@ -477,9 +477,9 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                   layout == StereoLayout::kMono ? input_copy.left : input_copy.right);
     }
   };
-  SequenceWorker input_copier;
-  if (cl.threads >= 2) SR_RETURN_IF_ERROR(input_copier.start([&](int64_t) { copy_input(); }));
   const bool copy_beside = cl.threads >= 2;
+  SequenceWorker input_copier;
+  if (copy_beside) SR_RETURN_IF_ERROR(input_copier.start([&](int64_t) { copy_input(); }));
   auto run_input = [&]() -> Status {
   while (!input_done) {
     if ((stop_signal = platform::stop_signal()) != 0) return Status::ok();

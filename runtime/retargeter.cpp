@@ -253,25 +253,25 @@ Status Retargeter::open_warp_stages() {
   return Status::ok();
 }
 
-std::size_t Retargeter::pool_bytes() const {
+std::size_t Retargeter::output_bytes() const {
   std::size_t bytes = 0;
   for (const OutputFrame& out : outputs_) {
     bytes += out.packed.storage_bytes();
     for (const Image420& eye : out.eye) bytes += eye.storage_bytes();  // 0 for views into packed
   }
+  return bytes;
+}
+
+std::size_t Retargeter::pool_bytes() const {
+  std::size_t bytes = output_bytes();
   for (const Slot& slot : ring_)
     for (const Image420& eye : slot.eye) bytes += eye.storage_bytes();
   return bytes;
 }
 
 std::size_t Retargeter::pool_bytes_for_source(Size stored) const {
-  std::size_t bytes = 0;
-  for (const OutputFrame& out : outputs_) {
-    bytes += out.packed.storage_bytes();
-    for (const Image420& eye : out.eye) bytes += eye.storage_bytes();
-  }
-  return bytes + ring_.size() * static_cast<std::size_t>(settings_.eyes) *
-                     Image420::storage_bytes_for(stored.width, stored.height);
+  return output_bytes() + ring_.size() * static_cast<std::size_t>(settings_.eyes) *
+                                      Image420::storage_bytes_for(stored.width, stored.height);
 }
 
 void Retargeter::reset() {

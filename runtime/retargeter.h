@@ -253,6 +253,7 @@ class Retargeter {
     Image420 eye[2];
   };
   OutputFrame outputs_[2];
+  std::size_t output_bytes() const;  // both output frames' storage (pool_bytes())
   int output_next_ = 0;          // the one the next pull() renders into
   bool eyes_in_packed_ = false;  // the eyes are views into packed (open_output_images())
   SceneCutDetector cuts_;
