@@ -100,14 +100,28 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // The analysis thread only idles between items, and open() is never
   // called while it works (reset() below, and change_source() needs nothing
   // held), so it may outlive a reopen; jobs_ is resized while it idles.
+  // The same holds for the solve thread (its jobs use the ring and the
+  // solver, both remade below).
   if (analysis_worker_) analysis_worker_->drain_and_restart();
+  if (solve_worker_) solve_worker_->drain_and_restart();
   analysis_seq_ = 0;
   analysing_ = 0;
+  solve_seq_ = 0;
+  solving_jobs_ = 0;
   if (settings.threads == 2 && warp && !analysis_worker_) {
     analysis_worker_ = std::make_unique<SequenceWorker>();
     SR_RETURN_IF_ERROR(analysis_worker_->start([this](int64_t n) { analyse(jobs_[n % jobs_.size()]); }));
   } else if (settings.threads == 1 || !warp) {
     analysis_worker_.reset();
+  }
+  // The window solves on a thread of their own: the caller renders and
+  // writes out the frames of the windows before meanwhile (before, the
+  // solve stopped that for 13% of the CPU, and the second core idled).
+  if (settings.threads == 2 && warp && !solve_worker_) {
+    solve_worker_ = std::make_unique<SequenceWorker>();
+    SR_RETURN_IF_ERROR(solve_worker_->start([this](int64_t n) { run_solve(solve_jobs_[n % solve_jobs_.size()]); }));
+  } else if (settings.threads == 1 || !warp) {
+    solve_worker_.reset();
   }
 
   if (warp && (settings.window < 2 || settings.stride < 1 || settings.stride > settings.window))
@@ -121,6 +135,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // while the caller's thread solves and renders the last.
   ring_.resize(warp ? settings.window + 1 + (settings.threads == 2 ? settings.stride : 0) : 2);
   jobs_.assign(ring_.size(), AnalysisJob{});
+  solve_jobs_.assign(ring_.size(), SolveJob{});
   // The ring's pictures are most of the memory (~240 MB at 1080p sbs), and
   // most of open()'s time is the kernel zeroing their pages. With two
   // threads, a thread of open()'s own does that while this one opens the
@@ -279,11 +294,21 @@ void Retargeter::reset() {
   // results are dropped with the frames, and so is an eye rendered ahead.
   drop_render_ahead();
   if (analysis_worker_) analysis_worker_->drain_and_restart();
+  // The windows solved count in the stats, as they did when solved inline.
+  if (solve_worker_) {
+    solve_worker_->drain_and_restart();
+    for (int64_t seq = solve_seq_ - solving_jobs_; seq < solve_seq_; ++seq)
+      record_solve(solve_jobs_[seq % solve_jobs_.size()]);
+  }
   analysis_seq_ = 0;
   analysing_ = 0;
+  solve_seq_ = 0;
+  solving_jobs_ = 0;
+  begin_scene_pending_ = false;
   ring_head_ = 0;
   ring_count_ = 0;
   ready_ = 0;
+  solving_ = 0;
   unsolved_ = 0;
   slot_open_ = false;
   flushing_ = false;
@@ -312,6 +337,7 @@ Status Retargeter::apply_pending_target() {
     // own, like the last window of a scene; the new target starts the next.
     SR_RETURN_IF_ERROR(take_analysed(Take::kAll));
     if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
+    while (solving_jobs_ > 0) SR_RETURN_IF_ERROR(take_solved(true));  // the solver is remade
     settings_.target_eye_display = pending_target_;
     SR_RETURN_IF_ERROR(open_warp_stages());
   } else {
@@ -473,7 +499,7 @@ void Retargeter::analyse(AnalysisJob& job) {
 // kFinished takes what the worker has finished and never waits.
 Status Retargeter::take_analysed(Take take) {
   while (analysing_ > 0) {
-    if (take == Take::kUntilReady && ready_ > 0) break;
+    if (take == Take::kUntilReady && (ready_ > 0 || solving_jobs_ > 0)) break;
     const int64_t seq = analysis_seq_ - analysing_;
     if (analysis_worker_ && analysis_worker_->done() <= seq) {
       if (take == Take::kFinished) break;
@@ -488,8 +514,10 @@ Status Retargeter::take_analysed(Take take) {
     stats_.degenerate_frames_filled += job.stats.filled ? 1 : 0;
     if (job.cut) {
       ++stats_.scene_cuts;
+      // The scene's last window begins the next scene; with nothing
+      // unsolved, the next window does that first (the solver may be busy).
       if (unsolved_ > 0) SR_RETURN_IF_ERROR(solve_window(true));
-      solver_->begin_scene();
+      else begin_scene_pending_ = true;
     }
     ++unsolved_;
     if (unsolved_ == settings_.window) SR_RETURN_IF_ERROR(solve_window(false));
@@ -498,14 +526,72 @@ Status Retargeter::take_analysed(Take take) {
 }
 
 Status Retargeter::solve_window(bool final_window) {
-  const double t0 = platform::monotonic_seconds();
+  SolveJob& job = solve_jobs_[solve_seq_ % solve_jobs_.size()];
   const int frames = unsolved_;
+  job.first = (ring_head_ + ready_ + solving_) % static_cast<int>(ring_.size());
+  job.frames = frames;
+  job.emit = final_window ? frames : std::min(settings_.stride, frames);
+  job.final_window = final_window;
+  job.begin_scene_first = begin_scene_pending_;
+  begin_scene_pending_ = false;
+  // The ring holds ring_count_ frames from its head; the window starts at
+  // the first frame neither ready nor being solved.
+  job.first_frame = frame_index_ - ring_count_ + ready_ + solving_;
+  unsolved_ -= job.emit;
+  solving_ += job.emit;
+  ++solve_seq_;
+  ++solving_jobs_;
+  if (solve_worker_) {
+    solve_worker_->post();
+    return Status::ok();
+  }
+  run_solve(job);
+  return take_solved(false);
+}
+
+// On the solve thread (or inline). The window's slots are neither pulled
+// nor reused before take_solved() has seen the job finish; their
+// significance was complete when the job was posted.
+void Retargeter::run_solve(SolveJob& job) {
+  const double t0 = platform::monotonic_seconds();
   const int eyes = settings_.eyes;
-  for (int f = 0; f < frames; ++f)
-    for (int e = 0; e < eyes; ++e) window_significance_[f * eyes + e] = &slot_at(ready_ + f).significance[e];
-  WindowReport report;
-  const int emit = final_window ? frames : std::min(settings_.stride, frames);
-  SR_RETURN_IF_ERROR(solver_->solve(window_significance_.data(), frames, &report, emit));
+  const int ring = static_cast<int>(ring_.size());
+  if (job.begin_scene_first) solver_->begin_scene();
+  for (int f = 0; f < job.frames; ++f)
+    for (int e = 0; e < eyes; ++e) window_significance_[f * eyes + e] = &ring_[(job.first + f) % ring].significance[e];
+  job.report = WindowReport{};
+  job.status = solver_->solve(window_significance_.data(), job.frames, &job.report, job.emit);
+  if (job.status.is_ok()) {
+    for (int f = 0; f < job.emit; ++f)
+      for (int e = 0; e < eyes; ++e) solver_->get_mesh(f, e, &ring_[(job.first + f) % ring].mesh[e]);
+    if (job.final_window) solver_->begin_scene();
+    else solver_->advance(job.emit);
+  }
+  job.seconds = platform::monotonic_seconds() - t0;
+}
+
+Status Retargeter::take_solved(bool wait) {
+  while (solving_jobs_ > 0) {
+    const int64_t seq = solve_seq_ - solving_jobs_;
+    if (solve_worker_ && solve_worker_->done() <= seq) {
+      if (!wait) break;
+      solve_worker_->wait_for(seq);
+    }
+    wait = false;
+    const SolveJob& job = solve_jobs_[seq % solve_jobs_.size()];
+    --solving_jobs_;
+    SR_RETURN_IF_ERROR(job.status);
+    record_solve(job);
+    for (int f = 0; f < job.emit; ++f) ring_[(job.first + f) % ring_.size()].ready = true;
+    ready_ += job.emit;
+    solving_ -= job.emit;
+  }
+  return Status::ok();
+}
+
+void Retargeter::record_solve(const SolveJob& job) {
+  if (!job.status.is_ok()) return;
+  const WindowReport& report = job.report;
   ++stats_.windows;
   if (report.fallback) ++stats_.fallback_windows;
   if (report.fallback) {
@@ -516,11 +602,9 @@ Status Retargeter::solve_window(bool final_window) {
     if (reason == "fold") ++stats_.fold_windows;
     if (reason == "coverage") ++stats_.coverage_windows;
     if (stats_.fallback_records_kept < RetargetStats::kMaxFallbackRecords) {
-      // The ring holds ring_count_ frames from its head; the window starts at
-      // the first frame not yet ready.
       FallbackRecord& record = stats_.fallback_records[stats_.fallback_records_kept++];
-      record.first_frame = frame_index_ - ring_count_ + ready_;
-      record.frames = frames;
+      record.first_frame = job.first_frame;
+      record.frames = job.frames;
       record.reason = report.fallback_reason;
     }
   }
@@ -532,17 +616,23 @@ Status Retargeter::solve_window(bool final_window) {
   stats_.fold_spreads += report.fold_spreads;
   stats_.fold_spread_px_max = std::max(stats_.fold_spread_px_max, report.fold_spread_px);
   stats_.coverage_repairs += report.coverage_repairs;
+  stats_.solve_seconds += job.seconds;
+}
 
-  for (int f = 0; f < emit; ++f) {
-    Slot& slot = slot_at(ready_ + f);
-    for (int e = 0; e < eyes; ++e) solver_->get_mesh(f, e, &slot.mesh[e]);
-    slot.ready = true;
-  }
-  ready_ += emit;
-  unsolved_ -= emit;
-  if (final_window) solver_->begin_scene();
-  else solver_->advance(emit);
-  stats_.solve_seconds += platform::monotonic_seconds() - t0;
+Status Retargeter::collect_final_frames() {
+  // The finished work first, whatever is ready: a window complete starts
+  // its solve now, beside this thread's render of the frames before it.
+  SR_RETURN_IF_ERROR(take_solved(false));
+  if (analysing_ > 0) SR_RETURN_IF_ERROR(take_analysed(Take::kFinished));
+  SR_RETURN_IF_ERROR(take_solved(false));
+  if (ready_ > 0) return Status::ok();
+  // Nothing final. With room in the ring, do not wait: "feed me" keeps the
+  // workers busy, and the frames come out a little later. With the ring
+  // full (or flushing: no more input), wait until a window is final.
+  const bool full = ring_count_ == static_cast<int>(ring_.size());
+  if (!full && !flushing_) return Status::ok();
+  if (analysing_ > 0) SR_RETURN_IF_ERROR(take_analysed(Take::kUntilReady));
+  if (ready_ == 0) SR_RETURN_IF_ERROR(take_solved(true));
   return Status::ok();
 }
 
@@ -555,13 +645,7 @@ Status Retargeter::flush() {
 }
 
 Status Retargeter::pull(const Image420** frame, int64_t* pts) {
-  // Nothing final: take what the analysis thread has finished. With room in
-  // the ring, do not wait for it: "feed me" keeps it busy, and the frames
-  // come out a little later. With the ring full, wait until a window is
-  // final (the analyses after it go on beside its solve and render).
-  if (ready_ == 0 && analysing_ > 0)
-    SR_RETURN_IF_ERROR(take_analysed(ring_count_ == static_cast<int>(ring_.size()) ? Take::kUntilReady
-                                                                                  : Take::kFinished));
+  if (is_warp_method(settings_.method)) SR_RETURN_IF_ERROR(collect_final_frames());
   if (ready_ == 0) return flushing_ && ring_count_ == 0 ? Status::eof() : Status::again();
   Slot& slot = ring_[ring_head_];
   if (slot.generation != geometry_generation_) SR_RETURN_IF_ERROR(switch_output_geometry(slot.generation));

@@ -23,8 +23,9 @@
 // significance and meshes, the output eyes and the packed output) is
 // allocated in open(); commit and pull never allocate (tests/test_alloc.cpp).
 // Thread safety: one thread at a time calls it. With threads = 2 it renders
-// eye 1 on a thread of its own and analyses the committed frames on another
-// (runtime/sequence_worker.h): the same bits.
+// eye 1 on a thread of its own, analyses the committed frames on another and
+// solves the windows on a third (runtime/sequence_worker.h), each in order:
+// the same bits.
 #include <array>
 #include <cstdint>
 #include <memory>
@@ -201,10 +202,32 @@ class Retargeter {
     int generation = 0;  // of the target it was committed under
   };
   Slot& slot_at(int i) { return ring_[(ring_head_ + i) % ring_.size()]; }
-  // Solves the `unsolved_` frames after the ready ones; `final_window`
-  // emits all of them and ends the scene, else the first `stride` are
-  // emitted and the solver slides.
+  // Solves the `unsolved_` frames after the ready and solving ones;
+  // `final_window` emits all of them and ends the scene, else the first
+  // `stride` are emitted and the solver slides. With a solve thread the
+  // window is posted there; else it is solved here, now.
   Status solve_window(bool final_window);
+  // A window solve: the solver's work, on the solve thread or inline, in
+  // the order posted (the solver's warm start is the window before).
+  struct SolveJob {
+    int first = 0;                   // ring index of the window's first frame
+    int frames = 0, emit = 0;
+    bool final_window = false;
+    bool begin_scene_first = false;  // a cut came with no frame unsolved
+    int64_t first_frame = 0;         // input frame index of the first frame
+    WindowReport report;
+    Status status;
+    double seconds = 0;
+  };
+  void run_solve(SolveJob& job);
+  // Takes the finished solves in order: their emitted frames become ready
+  // and their reports go into the stats. With `wait`, waits for the oldest
+  // pending one if none has finished.
+  Status take_solved(bool wait);
+  void record_solve(const SolveJob& job);
+  // Takes what the workers finished and, when the caller cannot feed more
+  // (ring full, or flushing), waits until a frame is final.
+  Status collect_final_frames();
   // A committed frame's analysis, in commit order (runtime/sequence_worker.h).
   struct AnalysisJob {
     Slot* slot = nullptr;
@@ -228,6 +251,7 @@ class Retargeter {
   std::vector<Slot> ring_;
   int ring_head_ = 0, ring_count_ = 0;
   int ready_ = 0;     // frames at the head whose meshes are final
+  int solving_ = 0;   // frames after those that posted solves will emit
   int unsolved_ = 0;  // frames after those, analysed, waiting for a window
   bool slot_open_ = false, flushing_ = false;
   int64_t frame_index_ = 0;
@@ -266,6 +290,11 @@ class Retargeter {
   std::vector<AnalysisJob> jobs_;  // one per ring slot, by analysis_seq_
   int64_t analysis_seq_ = 0;       // frames committed since reset()
   int analysing_ = 0;              // of those, not yet taken by take_analysed()
+  // threads == 2, warp methods: the window solves run on solve_worker_.
+  std::vector<SolveJob> solve_jobs_;  // one per ring slot: every job emits a frame at least
+  int64_t solve_seq_ = 0;             // windows posted since reset()
+  int solving_jobs_ = 0;              // of those, not yet taken by take_solved()
+  bool begin_scene_pending_ = false;  // the next job begins a scene first
   // Last, so destroyed first: their threads are joined while everything
   // they use (jobs_, the ring, the analyzer, the renderers) still exists.
   struct RenderJob {  // eye 1 of the frame being (or next to be) pulled, on render_worker_
@@ -285,6 +314,7 @@ class Retargeter {
   void drop_render_ahead();
   std::unique_ptr<SequenceWorker> render_worker_;
   std::unique_ptr<SequenceWorker> analysis_worker_;
+  std::unique_ptr<SequenceWorker> solve_worker_;
 };
 
 }  // namespace sr

@@ -206,8 +206,9 @@ TEST(Cli, Y4mPipeReadsBackInFfprobe) {
   EXPECT_EQ(run("cmp " + dir + "/wpipe.y4m " + dir + "/wfile.y4m").exit_code, 0);
   EXPECT_EQ(run("head -c 10 " + dir + "/wpipe.y4m").stdout_text, "YUV4MPEG2 ");
   // A reader that goes away: one error line and a failure, not a silent end.
-  r2 = run("(" + bin("stereoretarget") + " -i " + in + " --aspect 4:3 -o - --quiet; echo $? > " + dir +
-           "/rc) | head -c 100 > /dev/null");
+  // (Built in two steps: GCC 12 at -O3 warns falsely, -Wrestrict, on "(" + a temporary.)
+  const std::string closing_reader = bin("stereoretarget") + " -i " + in + " --aspect 4:3 -o - --quiet; echo $? > " + dir + "/rc";
+  r2 = run("(" + closing_reader + ") | head -c 100 > /dev/null");
   EXPECT_EQ(run("cat " + dir + "/rc").stdout_text, "1\n");
   EXPECT_EQ(r2.stderr_text, "stereoretarget: error: cannot write '-': Broken pipe\n");
 }
