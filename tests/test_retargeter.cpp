@@ -11,10 +11,19 @@
 namespace sr {
 namespace {
 
+uint64_t hash_frame(const Image420& f) {
+  uint64_t h = 1469598103934665603ull;  // FNV-1a over every plane's rows
+  for (int p = 0; p < Image420::kPlanes; ++p)
+    for (int y = 0; y < f.plane_height(p); ++y)
+      for (int x = 0; x < f.plane_width(p); ++x) h = (h ^ f.row(p, y)[x]) * 1099511628211ull;
+  return h;
+}
+
 struct RunResult {
   int64_t frames_out = 0;
   int max_wait = 0;  // commits between a frame's commit and its pull
   RetargetStats stats;
+  std::vector<uint64_t> hashes;  // per frame out
 };
 
 // Writes the generator's current frame into the retargeter's next slot
@@ -45,7 +54,10 @@ RetargetSettings small_settings(Method method, int window, int stride, int threa
   return settings;
 }
 
-RunResult run_clip(Method method, int frames, int cuts, double pan, int window = 30, int stride = 8) {
+// resize_at >= 0: the target eye becomes 200x180 before that frame's commit.
+// Frames [first, end) of the clip are fed (end 0: all).
+RunResult run_clip(Method method, int frames, int cuts, double pan, int window = 30, int stride = 8, int threads = 1,
+                   int resize_at = -1, int first = 0, int end = 0) {
   sample::SampleSettings s;
   s.eye_size = {320, 180};
   s.frames = frames;
@@ -57,7 +69,7 @@ RunResult run_clip(Method method, int frames, int cuts, double pan, int window =
   EXPECT_TRUE(gen.open(s).is_ok());
 
   Retargeter r;
-  EXPECT_TRUE(r.open(small_settings(method, window, stride)).is_ok());
+  EXPECT_TRUE(r.open(small_settings(method, window, stride, threads)).is_ok());
   RunResult result;
   std::vector<int64_t> committed_at;
   int64_t commits = 0;
@@ -66,17 +78,23 @@ RunResult run_clip(Method method, int frames, int cuts, double pan, int window =
     int64_t pts = 0;
     while (r.pull(&out, &pts).is_ok()) {
       EXPECT_EQ(pts, result.frames_out);  // in order, none lost
-      EXPECT_EQ(out->width(), 480);
+      if (resize_at < 0) {
+        EXPECT_EQ(out->width(), 480);
+      }
       EXPECT_EQ(out->height(), 180);
+      result.hashes.push_back(hash_frame(*out));
       result.max_wait = std::max(result.max_wait, static_cast<int>(commits - 1 - committed_at[pts]));
       ++result.frames_out;
     }
   };
-  for (int t = 0; t < frames; ++t) {
+  for (int t = first; t < (end > 0 ? end : frames); ++t) {
+    if (t == resize_at) {
+      EXPECT_TRUE(r.change_target({200, 180}).is_ok());
+    }
     EXPECT_TRUE(gen.render(t).is_ok());
     fill_slot(r, gen, drain);
     committed_at.push_back(commits++);
-    EXPECT_TRUE(r.commit_input(t).is_ok());
+    EXPECT_TRUE(r.commit_input(t - first).is_ok());
     drain();
   }
   EXPECT_TRUE(r.flush().is_ok());
@@ -120,12 +138,57 @@ TEST(Retargeter, FixedMethodToo) {
   EXPECT_LE(r.max_wait, 15);
 }
 
-uint64_t hash_frame(const Image420& f) {
-  uint64_t h = 1469598103934665603ull;  // FNV-1a over every plane's rows
-  for (int p = 0; p < Image420::kPlanes; ++p)
-    for (int y = 0; y < f.plane_height(p); ++y)
-      for (int x = 0; x < f.plane_width(p); ++x) h = (h ^ f.row(p, y)[x]) * 1099511628211ull;
-  return h;
+// With two threads the windows are solved on a thread of their own while the
+// caller renders the frames of the windows before. Every frame, the windows,
+// the solver's iterations and the bits must be one thread's: across scene
+// cuts, cuts on a window's end (W = S = 6 and scenes of 18 frames: no frame
+// is unsolved at the cut, so the next window begins the scene), the fixed
+// method, and a target change mid-stream (the frames held end as a window of
+// their own, and the solver is remade only after that window is solved).
+TEST(Retargeter, SolveThreadGivesTheFramesStatsAndBitsOfOneThread) {
+  struct Case {
+    Method method;
+    int frames, cuts;
+    double pan;
+    int window, stride, resize_at;
+  };
+  const Case cases[] = {{Method::kFloating, 70, 0, 1.0, 30, 8, -1},
+                        {Method::kFloating, 72, 3, 0.5, 6, 6, -1},
+                        {Method::kFixed, 40, 0, 2.0, 16, 4, -1},
+                        {Method::kFloating, 60, 0, 1.0, 30, 8, 25}};
+  RetargetStats stats_one[4];
+  std::vector<uint64_t> cut_on_window_end;
+  for (int i = 0; i < 4; ++i) {
+    const Case& c = cases[i];
+    SCOPED_TRACE(testing::Message() << "frames " << c.frames << " cuts " << c.cuts << " W " << c.window << " S "
+                                    << c.stride << " resize at " << c.resize_at);
+    const RunResult one = run_clip(c.method, c.frames, c.cuts, c.pan, c.window, c.stride, 1, c.resize_at);
+    const RunResult two = run_clip(c.method, c.frames, c.cuts, c.pan, c.window, c.stride, 2, c.resize_at);
+    EXPECT_EQ(one.frames_out, c.frames);
+    EXPECT_EQ(two.frames_out, c.frames);
+    EXPECT_EQ(two.hashes, one.hashes);
+    EXPECT_EQ(two.stats.windows, one.stats.windows);
+    EXPECT_EQ(two.stats.scene_cuts, one.stats.scene_cuts);
+    EXPECT_EQ(two.stats.iterations_total, one.stats.iterations_total);
+    EXPECT_EQ(two.stats.iterations_max, one.stats.iterations_max);
+    EXPECT_EQ(two.stats.residual_max, one.stats.residual_max);
+    EXPECT_EQ(two.stats.fallback_windows, 0);
+    stats_one[i] = one.stats;
+    if (i == 1) cut_on_window_end = two.hashes;
+  }
+  // The cases are what they say. Scenes of 18 frames, W = S = 6: 3 windows
+  // each. The resize before frame 25: frames 0-24 as a window of their own,
+  // then a window of 30 solved at frame 54, and the last 27 at the flush
+  // (without it, 5 windows: at frames 29, 37, 45, 53 and the flush).
+  EXPECT_EQ(stats_one[1].scene_cuts, 3);
+  EXPECT_EQ(stats_one[1].windows, 12);
+  EXPECT_EQ(stats_one[3].windows, 3);
+  // Each scene is solved on its own, so the second scene has the bits it has
+  // alone; that holds only if the window after the cut began a scene.
+  const RunResult alone = run_clip(Method::kFloating, 72, 3, 0.5, 6, 6, 2, -1, 18, 36);
+  ASSERT_EQ(alone.hashes.size(), 18u);
+  ASSERT_EQ(cut_on_window_end.size(), 72u);
+  EXPECT_EQ(alone.hashes, std::vector<uint64_t>(cut_on_window_end.begin() + 18, cut_on_window_end.begin() + 36));
 }
 
 // With two threads, eye 1 of the next final frame renders ahead into the
