@@ -191,6 +191,18 @@ TEST(Retargeter, SolveThreadGivesTheFramesStatsAndBitsOfOneThread) {
   EXPECT_EQ(alone.hashes, std::vector<uint64_t>(cut_on_window_end.begin() + 18, cut_on_window_end.begin() + 36));
 }
 
+// The solve thread's short run for the thread sanitizer (tools/test-tsan.sh):
+// cuts on window ends (scenes of 12 frames, W = S = 6) and a resize between
+// them, at two threads only. 8 windows: 2 per scene, the scene of frames
+// 24-35 split by the resize before frame 30 into two windows of 6.
+TEST(Retargeter, SolveThreadUnderCutsAndAResize) {
+  const RunResult two = run_clip(Method::kFloating, 48, 3, 0.5, 6, 6, 2, 30);
+  EXPECT_EQ(two.frames_out, 48);
+  EXPECT_EQ(two.stats.scene_cuts, 3);
+  EXPECT_EQ(two.stats.windows, 8);
+  EXPECT_EQ(two.stats.fallback_windows, 0);
+}
+
 // With two threads, eye 1 of the next final frame renders ahead into the
 // other output frame: the frame pull() returned must stay as it was until
 // the next pull (it is checked again just before it), a reset() with a

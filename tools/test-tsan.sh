@@ -14,4 +14,4 @@ ninja -C build-tsan stereoretarget stereoretarget-sample test_decode_stage test_
 # halt_on_error: a race fails the test that found it.
 TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$PWD/tools/tsan.supp" \
   ctest --test-dir build-tsan --output-on-failure -j2 --timeout 900 \
-  -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.|Renderer\.SameBitsOnAnyThread|CApi\.FloatingWithWindowSettings.*|Retargeter\.RenderAhead.*|Retargeter\.SolveThread.*)'
+  -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.|Renderer\.SameBitsOnAnyThread|CApi\.FloatingWithWindowSettings.*|Retargeter\.RenderAhead.*|Retargeter\.SolveThreadUnderCutsAndAResize)'
