@@ -23,10 +23,15 @@ ninja -C build-sanitize
 # not even compile them, nor the VM's test_v4l2 (tests/CMakeLists.txt). So do the
 # allocation-counting tests (the sanitizer owns malloc here, so they count
 # less) and the solver's accuracy check (numerics, 41 s under ASan): about
-# 60 s more. Retargeter.SolveThreadGivesTheFramesStatsAndBitsOfOneThread is
-# a determinism check (12 runs, threads 1 against 2); the short
+# 60 s more. Left to tools/test.sh as well, for CI's margin (session 9: CI
+# took 1620 s of 1800): Retargeter.SolveThreadGivesTheFramesStatsAndBitsOfOneThread,
+# a determinism check (12 runs, threads 1 against 2; the short
 # Retargeter.SolveThreadUnderCutsAndAResize runs the same solve-thread paths
-# here.
+# here); Cli.NoSteadyStateAllocationAtOneOrTwoThreads, an allocation count
+# like the ones above (37 s under ASan); and two iteration-count checks of
+# the solver, Solver.WarmStartNeedsAQuarterOfTheColdIterations and
+# Solver.ErrorBasedStopSavesIterations (numerics, 31 s each; the other
+# Solver tests run the same code here).
 # LSAN_OPTIONS: tools/lsan.supp (a leak inside libx264 after an interrupted
 # run); print_suppressions=0 keeps stderr to what the tests count.
 # SDL_RENDER_DRIVER=software: Mesa's GL driver, which SDL loads and unloads
@@ -37,4 +42,4 @@ ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:alloc_dealloc_mismatch=0 \
 LSAN_OPTIONS=suppressions=$PWD/tools/lsan.supp:print_suppressions=0 \
 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
   ctest --test-dir build-sanitize --output-on-failure -j2 --timeout 900 \
-    -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*|Methods/RetargeterSteadyState\..*|Solver\.NoHeapAllocationAfterOpen|Solver\.CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance|Retargeter\.SolveThreadGivesTheFramesStatsAndBitsOfOneThread)$'
+    -E '^(v4l2_loopback_vm|display_xvfb\..*|Methods/display_aspect\..*|Methods/RetargeterSteadyState\..*|Solver\.NoHeapAllocationAfterOpen|Solver\.CheckModeErrorWithinTheAccuracyBoundAtTheShippedTolerance|Retargeter\.SolveThreadGivesTheFramesStatsAndBitsOfOneThread|Cli\.NoSteadyStateAllocationAtOneOrTwoThreads|Solver\.WarmStartNeedsAQuarterOfTheColdIterations|Solver\.ErrorBasedStopSavesIterations)$'
