@@ -76,7 +76,7 @@ typedef struct sr_settings {
   int protect_count;
   const char *debug_dir;        /* PNG images of the analysis every debug_every frames (NULL: none) */
   int debug_every;              /* 0: 30 */
-  int threads;                  /* threads that render (the eyes in parallel): 1 (default) or 2 */
+  int threads;                  /* 1 (default) or 2: the eyes render in parallel, and the warps analyse and solve on threads of their own */
 } sr_settings;
 
 typedef struct sr_picture {
