@@ -493,9 +493,10 @@ void Retargeter::analyse(AnalysisJob& job) {
 }
 
 // On the caller's thread: takes the analyses in commit order and solves
-// each window once it is complete: the same windows, in the same order, as
-// without a worker. kAll waits for every analysis posted; kUntilReady waits
-// only until a frame is final (later analyses go on beside the solve);
+// (or posts the solve of) each window once it is complete: the same
+// windows, in the same order, as without a worker. kAll waits for every
+// analysis posted; kUntilReady waits only until a frame is final or a
+// window is being solved (later analyses go on beside the solve);
 // kFinished takes what the worker has finished and never waits.
 Status Retargeter::take_analysed(Take take) {
   while (analysing_ > 0) {
