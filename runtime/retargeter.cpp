@@ -312,7 +312,6 @@ void Retargeter::reset() {
   unsolved_ = 0;
   slot_open_ = false;
   flushing_ = false;
-  for (Slot& slot : ring_) slot.ready = false;
   cuts_.reset();
   if (analyzer_) analyzer_->begin_scene();
   if (solver_) solver_->begin_scene();
@@ -427,14 +426,12 @@ Status Retargeter::commit_input(int64_t pts) {
   if (change_pending_) SR_RETURN_IF_ERROR(apply_pending_target());
   Slot& slot = slot_at(ring_count_);
   slot.pts = pts;
-  slot.ready = false;
   slot.generation = generation_;
   ++stats_.frames_in;
   const int64_t index = frame_index_++;
 
   if (!is_warp_method(settings_.method)) {
     ++ring_count_;
-    slot.ready = true;
     ++ready_;
     return Status::ok();
   }
@@ -583,7 +580,6 @@ Status Retargeter::take_solved(bool wait) {
     --solving_jobs_;
     SR_RETURN_IF_ERROR(job.status);
     record_solve(job);
-    for (int f = 0; f < job.emit; ++f) ring_[(job.first + f) % ring_.size()].ready = true;
     ready_ += job.emit;
     solving_ -= job.emit;
   }
@@ -699,7 +695,6 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   *frame = &out.packed;
   *pts = slot.pts;
   last_source_ = &slot.eye[geometry_.eye_source[0]];
-  slot.ready = false;
   ring_head_ = (ring_head_ + 1) % static_cast<int>(ring_.size());
   --ring_count_;
   --ready_;

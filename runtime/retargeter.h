@@ -198,7 +198,6 @@ class Retargeter {
     int64_t pts = 0;
     GridSignificance significance[2];
     WarpMesh mesh[2];  // per source eye
-    bool ready = false;
     int generation = 0;  // of the target it was committed under
   };
   Slot& slot_at(int i) { return ring_[(ring_head_ + i) % ring_.size()]; }
