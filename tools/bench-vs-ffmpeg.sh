@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # End-to-end throughput of stereoretarget against plain ffmpeg scaling, on the
 # same 1920x1080-per-eye side-by-side sample, both writing raw video into a
-# null sink. Runs the two alternately REPEAT times and prints the median of
-# each, and their ratio (timings on a shared machine are noisy: compare
-# within one run).
+# null sink. Runs the two alternately REPEAT times (rounds) and prints the
+# median of each, their ratio, and the median of the rounds' own ratios
+# (timings on a shared machine are noisy: compare within one run).
 #   tools/bench-vs-ffmpeg.sh [--method M] [--frames N] [--repeat R] [--threads T] [--steady N2]
 # It also times both on an N2-frame clip (N2 > N; by default 5 N, --steady 0
 # skips it) of the same content, and splits each tool's time into startup
@@ -43,37 +43,44 @@ time_of() {  # prints wall seconds of the command; a failed command fails the be
 }
 median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
-# Times both tools on CLIP, alternating, REPEAT times; sets $o and $f (medians).
-run_pair() {
-  local clip=$1 t ours=() theirs=()
-  for _ in $(seq "$repeat"); do
-    t=$(time_of $bin/stereoretarget -i "$clip" --aspect 4:3 --method "$method" --threads "$threads" -o - --quiet) || exit 1
-    ours+=("$t")
-    t=$(time_of ffmpeg -v error -threads "$threads" -i "$clip" -vf scale=2880:1080 -f rawvideo -) || exit 1
-    theirs+=("$t")
-  done
-  o=$(printf '%s\n' "${ours[@]}" | median)
-  f=$(printf '%s\n' "${theirs[@]}" | median)
-}
-report() {  # CLIP FRAMES
+ours() { time_of $bin/stereoretarget -i "$1" --aspect 4:3 --method "$method" --threads "$threads" -o - --quiet; }
+theirs() { time_of ffmpeg -v error -threads "$threads" -i "$1" -vf scale=2880:1080 -f rawvideo -; }
+report() {  # CLIP FRAMES OURS_MEDIAN FFMPEG_MEDIAN PAIRED_RATIO_MEDIAN
   printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %d, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
-  printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$2" -v t="$o" 'BEGIN {print n / t}')" "$o"
-  printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$f" 'BEGIN {print n / t}')" "$f"
-  printf 'ratio (ours / ffmpeg)          %7.2f\n' "$(awk -v a="$f" -v b="$o" 'BEGIN {print a / b}')"
+  printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')" "$3"
+  printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$4" 'BEGIN {print n / t}')" "$4"
+  printf 'ratio (ours / ffmpeg)          %7.2f  (median of the rounds'"'"' own ratios: %.2f)\n' \
+    "$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')" "$5"
 }
 
 [ "$steady" = auto ] && steady=$((5 * frames))
+if [ "$steady" -gt 0 ] && [ "$steady" -le "$frames" ]; then
+  echo "bench-vs-ffmpeg: --steady must exceed --frames" >&2; exit 2
+fi
 clip=$(clip_of "$frames")
-run_pair "$clip"
-report "$clip" "$frames"
+[ "$steady" -gt 0 ] && clip2=$(clip_of "$steady")
+# Each round runs ours and ffmpeg on the short clip, then on the long one,
+# back to back, so the ratios of one round share the machine's speed of
+# those seconds (it drifts by 20-40% over minutes here); the medians of the
+# rounds' own ratios are the figures that drift least.
+o1=() f1=() o2=() f2=() r1=() r2=() rs=()
+for _ in $(seq "$repeat"); do
+  a=$(ours "$clip") || exit 1
+  b=$(theirs "$clip") || exit 1
+  o1+=("$a") f1+=("$b") r1+=("$(awk -v a="$a" -v b="$b" 'BEGIN {print b / a}')")
+  [ "$steady" -gt 0 ] || continue
+  c=$(ours "$clip2") || exit 1
+  d=$(theirs "$clip2") || exit 1
+  o2+=("$c") f2+=("$d") r2+=("$(awk -v a="$c" -v b="$d" 'BEGIN {print b / a}')")
+  rs+=("$(awk -v a="$a" -v b="$b" -v c="$c" -v d="$d" 'BEGIN {print (d - b) / (c - a)}')")
+done
+med() { printf '%s\n' "$@" | median; }
+report "$clip" "$frames" "$(med "${o1[@]}")" "$(med "${f1[@]}")" "$(med "${r1[@]}")"
 [ "$steady" -gt 0 ] || exit 0
-[ "$steady" -gt "$frames" ] || { echo "bench-vs-ffmpeg: --steady must exceed --frames" >&2; exit 2; }
-o1=$o f1=$f
-clip2=$(clip_of "$steady")
-run_pair "$clip2"
-report "$clip2" "$steady"
-awk -v n1="$frames" -v n2="$steady" -v o1="$o1" -v o2="$o" -v f1="$f1" -v f2="$f" 'BEGIN {
+report "$clip2" "$steady" "$(med "${o2[@]}")" "$(med "${f2[@]}")" "$(med "${r2[@]}")"
+awk -v n1="$frames" -v n2="$steady" -v o1="$(med "${o1[@]}")" -v o2="$(med "${o2[@]}")" -v f1="$(med "${f1[@]}")" \
+    -v f2="$(med "${f2[@]}")" -v rs="$(med "${rs[@]}")" 'BEGIN {
   ro = (n2 - n1) / (o2 - o1); rf = (n2 - n1) / (f2 - f1)
-  printf "steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f\n", n1, n2, ro, rf, ro / rf
+  printf "steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f (median of the rounds'"'"' own: %.2f)\n", n1, n2, ro, rf, ro / rf, rs
   printf "startup: stereoretarget %.2f s, ffmpeg %.2f s\n", o1 - n1 / ro, f1 - n1 / rf
 }'
