@@ -783,7 +783,12 @@ Status DisplayOutput::open(const DisplaySettings& settings) {
     w = std::max(1, fit.w);
     h = std::max(1, fit.h);
   }
-  Uint32 flags = SDL_WINDOW_RESIZABLE;
+  // Hidden until the renderer exists: an OpenGL renderer on a window made
+  // without SDL_WINDOW_OPENGL makes SDL destroy and recreate the X window, so
+  // a window shown now would flash on screen, vanish and come back as
+  // another window (a window manager or a test that found the first one is
+  // left holding a dead window id).
+  Uint32 flags = SDL_WINDOW_RESIZABLE | SDL_WINDOW_HIDDEN;
   if (settings.fullscreen) flags |= SDL_WINDOW_FULLSCREEN_DESKTOP;
   m.window = SDL_CreateWindow(settings.title.c_str(), SDL_WINDOWPOS_CENTERED, SDL_WINDOWPOS_CENTERED, w, h, flags);
   if (!m.window) {
@@ -827,6 +832,7 @@ Status DisplayOutput::open(const DisplaySettings& settings) {
     m.slots.resize(static_cast<std::size_t>(queue) + 1);
     m.allocate_slots();
   }
+  SDL_ShowWindow(m.window);
   // A black window until the first frame.
   SDL_SetRenderDrawColor(m.renderer, 0, 0, 0, 255);
   SDL_RenderClear(m.renderer);

@@ -877,7 +877,9 @@ TEST_F(display_xvfb, CliShowsTheRetargetedFrameTogglesAndQuits) {
   const unsigned long win = xvfb_.find_window("stereoretarget", 8.0);
   std::string bad = "no stereoretarget window";
   WindowRect rect;
-  if (win && xvfb_.window_rect(win, &rect)) {
+  const bool have_rect = win && xvfb_.window_rect(win, &rect);
+  EXPECT_TRUE(win == 0 || have_rect) << "the window " << win << " vanished after it was mapped";
+  if (have_rect) {
     EXPECT_EQ(rect.width, 240);
     EXPECT_EQ(rect.height, 180);
     bad = wait_for_screen(xvfb_, win, [&](const Screenshot& s) {
