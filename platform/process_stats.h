@@ -25,6 +25,9 @@ HeapStats heap_stats();
 // (2.25 MiB). On a 4000-frame run, growth after frame 300: 0.88 MiB as
 // glibc defaults, 0.50 with one arena, 0.62 without fastbins, 0.38 both.
 void configure_heap_for_streaming();
+// The CPUs this process may run on (its affinity mask, so a taskset or a
+// container's cpuset counts, not the machine's total); at least 1.
+int usable_cpu_count();
 // True when file descriptor `fd` is a terminal.
 bool is_terminal(int fd);
 

@@ -1,8 +1,11 @@
 #include "runtime/options.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+
+#include "platform/process_stats.h"
 
 namespace sr {
 
@@ -110,6 +113,7 @@ const char* usage_text() {
          "       display for a window (--aspect display follows its shape; keys: space pause,\n"
          "       o original/retargeted, q quit), or v4l2:/dev/videoN for a v4l2loopback webcam.\n"
          "  --aspect and --size are per eye, in display geometry.\n"
+         "  --threads N: default, the CPUs this process may use (the output is the same bits).\n"
          "  --window W (default 30) frames are solved together and S (default 8) emitted\n"
          "  per solve; a frame waits at most W - 1 frames. --grid: the mesh (default ~576 cells).\n";
 }
@@ -232,6 +236,7 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       return invalid_argument("unknown option '" + arg + "' (see --help)");
     }
   }
+  if (cl.threads == 0) cl.threads = std::clamp(platform::usable_cpu_count(), 1, 64);
   if (cl.help) {
     *out = cl;
     return Status::ok();

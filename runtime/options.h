@@ -36,7 +36,10 @@ struct CommandLine {
   bool aspect_from_display = false;         // --aspect display (with -o display)
   bool fullscreen = false;                  // --fullscreen (with -o display)
   bool pace = true;                         // --no-pace: display/v4l2 frames as fast as they come
-  int threads = 1;
+  // --threads N; without it, the CPUs this process may run on (at most 64),
+  // as ffmpeg does: a player uses the machine unless told otherwise, and
+  // the output bits do not depend on it.
+  int threads = 0;
   int crf = 18;
   std::string stats_json;
   std::string export_warp;

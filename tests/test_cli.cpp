@@ -310,15 +310,15 @@ TEST(Cli, FloatingWritesDebugPicturesAndSolverStats) {
   const std::string dir = test::scratch_dir();
   const std::string in = make_sample(dir, "--size 320x180 --frames 12 --layout sbs --pan 1");
   const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --protect 0-0.2:10,10,60,40 --debug-dir " +
-                          dir + "/debug --debug-every 5 --solver-check -o " + dir + "/out.mkv --stats-json " + dir +
-                          "/s.json");
+                          dir + "/debug --debug-every 5 --solver-check --threads 1 -o " + dir +
+                          "/out.mkv --stats-json " + dir + "/s.json");
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   for (const char* kind : {"saliency", "segments", "significance", "overlay"})
     for (const char* frame : {"000000", "000005", "000010"})
       EXPECT_TRUE(test::file_exists(dir + "/debug/" + frame + "_left_" + kind + ".png")) << frame << kind;
   EXPECT_FALSE(test::file_exists(dir + "/debug/000001_left_overlay.png"));
   const json stats = json::parse(test::read_file(dir + "/s.json"));
-  EXPECT_EQ(stats["latency_frames"], 29);
+  EXPECT_EQ(stats["latency_frames"], 29);  // W - 1 on one thread (W + S with the analysis thread)
   EXPECT_EQ(stats["solver"]["windows"], 1);  // 12 frames: one window, at flush
   EXPECT_LE(stats["solver"]["error_px_max"].get<double>(), 0.05);
   EXPECT_TRUE(stats["analysis"].contains("regions_per_frame"));
@@ -326,13 +326,13 @@ TEST(Cli, FloatingWritesDebugPicturesAndSolverStats) {
 }
 
 // --window/--stride/--grid reach the solver: a 12-frame window has a latency
-// of 11 frames; 40 frames at W = 12, S = 4 are solved as windows at 0, 4,
+// of 11 frames on one thread; 40 frames at W = 12, S = 4 are solved as windows at 0, 4,
 // ..., 28 and a final one at 32 (8 frames): 9 windows; the exported meshes
 // have the grid asked for. A grid too fine for the eye is one error line.
 TEST(Cli, WindowStrideAndGridAreOptions) {
   const std::string dir = test::scratch_dir();
   const std::string in = make_sample(dir, "--size 320x180 --frames 40 --layout sbs --pan 1");
-  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --window 12 --stride 4 --grid 16x9 -o " + dir +
+  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --window 12 --stride 4 --grid 16x9 --threads 1 -o " + dir +
                           "/out.nut --stats-json " + dir + "/s.json --export-warp " + dir + "/w.jsonl");
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const json stats = json::parse(test::read_file(dir + "/s.json"));

@@ -80,8 +80,9 @@ TEST_P(SignalAtFrame, LeavesAValidFileOfWhatWasWritten) {
   const std::string out = dir + "/out.mkv";
   const auto r = retarget(std::string("STEREORETARGET_FAULTS=") + c.signal + "@40",
                           "-i " + in + " --aspect 4:3 --method " + c.method + " -o " + out +
-                              // The warp runs decode on its own thread (tools/test-tsan.sh runs these).
-                              (std::string(c.method) == "floating" ? " --threads 2" : ""));
+                              // The warp runs decode on its own thread (tools/test-tsan.sh runs these);
+                              // linear on one thread holds nothing.
+                              (std::string(c.method) == "floating" ? " --threads 2" : " --threads 1"));
   EXPECT_EQ(r.exit_code, c.exit_code) << r.stderr_text;
   expect_one_error_line(r.stderr_text, std::string("interrupted by ") + (c.exit_code == 130 ? "SIGINT" : "SIGTERM"));
   const int64_t frames = frames_claimed(r.stderr_text);

@@ -1,7 +1,10 @@
 #include <gtest/gtest.h>
+#include <sched.h>
 
+#include <algorithm>
 #include <vector>
 
+#include "platform/process_stats.h"
 #include "runtime/options.h"
 
 namespace sr {
@@ -29,6 +32,28 @@ TEST(Options, FullCommandLine) {
   EXPECT_EQ(cl.stats_json, "s.json");
   EXPECT_EQ(cl.export_warp, "w.jsonl");
   EXPECT_TRUE(cl.quiet);
+}
+
+// Without --threads the program uses the CPUs it may run on: its affinity
+// mask, so a taskset (here: this thread pinned to one CPU) gives one thread.
+TEST(Options, ThreadsDefaultToTheUsableCpus) {
+  cpu_set_t saved;
+  ASSERT_EQ(sched_getaffinity(0, sizeof saved, &saved), 0);
+  CommandLine cl;
+  ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3"}, &cl).is_ok());
+  EXPECT_EQ(cl.threads, std::min(CPU_COUNT(&saved), 64));
+  int first = 0;
+  while (!CPU_ISSET(first, &saved)) ++first;
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(first, &one);
+  ASSERT_EQ(sched_setaffinity(0, sizeof one, &one), 0);
+  EXPECT_EQ(platform::usable_cpu_count(), 1);
+  ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3"}, &cl).is_ok());
+  EXPECT_EQ(cl.threads, 1);
+  ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3", "--threads", "2"}, &cl).is_ok());
+  EXPECT_EQ(cl.threads, 2) << "an explicit --threads wins";
+  ASSERT_EQ(sched_setaffinity(0, sizeof saved, &saved), 0);
 }
 
 TEST(Options, MeshAndWindow) {

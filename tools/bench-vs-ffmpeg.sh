@@ -10,9 +10,12 @@
 # and steady state: the steady rate is (N2 - N) / (t2 - t), the startup
 # t - N / rate. The steady rate is a player's: a film plays for an hour, and
 # a short clip weighs the start-up (process, libav, the frame pools) heavily.
+# By default both run as the issue gives them: --method floating, and each
+# program's own thread count (stereoretarget and ffmpeg both use every CPU
+# they may run on); --threads T passes T to both.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-method=linear frames=120 repeat=3 threads=1 steady=auto
+method=floating frames=120 repeat=3 threads=default steady=auto
 while [ $# -gt 0 ]; do
   case "$1" in
     --method) method=$2; shift 2 ;;
@@ -43,10 +46,12 @@ time_of() {  # prints wall seconds of the command; a failed command fails the be
 }
 median() { sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
-ours() { time_of $bin/stereoretarget -i "$1" --aspect 4:3 --method "$method" --threads "$threads" -o - --quiet; }
-theirs() { time_of ffmpeg -v error -threads "$threads" -i "$1" -vf scale=2880:1080 -f rawvideo -; }
+ours_threads=() theirs_threads=()
+if [ "$threads" != default ]; then ours_threads=(--threads "$threads") theirs_threads=(-threads "$threads"); fi
+ours() { time_of $bin/stereoretarget -i "$1" --aspect 4:3 --method "$method" "${ours_threads[@]}" -o - --quiet; }
+theirs() { time_of ffmpeg -v error "${theirs_threads[@]}" -i "$1" -vf scale=2880:1080 -f rawvideo -; }
 report() {  # CLIP FRAMES OURS_MEDIAN FFMPEG_MEDIAN PAIRED_RATIO_MEDIAN
-  printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %d, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
+  printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %s, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
   printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')" "$3"
   printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$4" 'BEGIN {print n / t}')" "$4"
   printf 'ratio (ours / ffmpeg)          %7.2f  (median of the rounds'"'"' own ratios: %.2f)\n' \
