@@ -236,7 +236,10 @@ Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
       return invalid_argument("unknown option '" + arg + "' (see --help)");
     }
   }
-  if (cl.threads == 0) cl.threads = std::clamp(platform::usable_cpu_count(), 1, 64);
+  // At most 16 by default, libavcodec's own cap for its automatic thread
+  // count: beyond the retargeter's two, the threads go to the decoder, whose
+  // frame threads each hold pictures.
+  if (cl.threads == 0) cl.threads = std::clamp(platform::usable_cpu_count(), 1, kDefaultThreadsMax);
   if (cl.help) {
     *out = cl;
     return Status::ok();

@@ -20,6 +20,9 @@ const char* out_layout_name(OutLayout layout);
 // V4L2 output device (a v4l2loopback webcam).
 enum class OutputKind { kFile, kDisplay, kV4l2 };
 
+// The most threads a run takes without --threads.
+constexpr int kDefaultThreadsMax = 16;
+
 struct CommandLine {
   std::vector<std::string> inputs;           // one (packed or mono) or two (left, right)
   std::optional<StereoLayout> in_layout;     // empty = auto
@@ -36,9 +39,9 @@ struct CommandLine {
   bool aspect_from_display = false;         // --aspect display (with -o display)
   bool fullscreen = false;                  // --fullscreen (with -o display)
   bool pace = true;                         // --no-pace: display/v4l2 frames as fast as they come
-  // --threads N; without it, the CPUs this process may run on (at most 64),
-  // as ffmpeg does: a player uses the machine unless told otherwise, and
-  // the output bits do not depend on it.
+  // --threads N; without it, the CPUs this process may run on (at most
+  // kDefaultThreadsMax), as ffmpeg does: a player uses the machine unless
+  // told otherwise, and the output bits do not depend on it.
   int threads = 0;
   int crf = 18;
   std::string stats_json;

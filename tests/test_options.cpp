@@ -41,7 +41,7 @@ TEST(Options, ThreadsDefaultToTheUsableCpus) {
   ASSERT_EQ(sched_getaffinity(0, sizeof saved, &saved), 0);
   CommandLine cl;
   ASSERT_TRUE(parse({"-i", "a", "-o", "b", "--aspect", "4:3"}, &cl).is_ok());
-  EXPECT_EQ(cl.threads, std::min(CPU_COUNT(&saved), 64));
+  EXPECT_EQ(cl.threads, std::min(CPU_COUNT(&saved), kDefaultThreadsMax));
   int first = 0;
   while (!CPU_ISSET(first, &saved)) ++first;
   cpu_set_t one;
