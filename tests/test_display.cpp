@@ -225,6 +225,7 @@ TEST_P(display_renderer, ShowsTheFrameLetterboxedAtItsDisplayAspect) {
   Image420 frame;
   make_quadrants(frame, 640, 360);
   DisplayOutput out;
+  ASSERT_TRUE(xvfb_.watch_maps());
   const Status st = out.open(settings_for({640, 360}, {640, 360}, "quadrants"));
   ASSERT_TRUE(st.is_ok()) << st.message();
   if (std::string(GetParam()) != "default") {
@@ -235,6 +236,9 @@ TEST_P(display_renderer, ShowsTheFrameLetterboxedAtItsDisplayAspect) {
   ASSERT_TRUE(out.show(frame, nullptr, 0).is_ok());
   const unsigned long win = xvfb_.find_window("quadrants");
   ASSERT_NE(win, 0u) << "no window titled 'quadrants' on " << xvfb_.display_name();
+  // One window appears: an OpenGL renderer makes SDL recreate the window,
+  // so one shown before its renderer existed flashed up and was replaced.
+  EXPECT_EQ(xvfb_.windows_mapped(), 1);
   WindowRect rect;
   ASSERT_TRUE(xvfb_.window_rect(win, &rect));
   EXPECT_EQ(rect.width, 640);

@@ -242,6 +242,28 @@ bool Xvfb::screenshot_window(unsigned long window, Screenshot* out, std::string*
   return screenshot(r.x, r.y, r.width, r.height, out, error);
 }
 
+bool Xvfb::watch_maps() {
+  if (!connection_) return false;
+  Display* d = dpy(connection_);
+  last_x_error = 0;
+  XSelectInput(d, DefaultRootWindow(d), SubstructureNotifyMask);
+  XSync(d, False);
+  windows_mapped_ = 0;
+  return last_x_error == 0;
+}
+
+int Xvfb::windows_mapped() {
+  if (!connection_) return 0;
+  Display* d = dpy(connection_);
+  XSync(d, False);
+  while (XPending(d) > 0) {
+    XEvent e;
+    XNextEvent(d, &e);
+    if (e.type == MapNotify) ++windows_mapped_;
+  }
+  return windows_mapped_;
+}
+
 bool Xvfb::send_key(unsigned long window, const std::string& keysym_name) {
   if (!connection_) return false;
   XlibLeaksExempt exempt;

@@ -62,6 +62,10 @@ class Xvfb {
   // requests are flushed by SDL before its present returns).
   bool screenshot(int x, int y, int width, int height, Screenshot* out, std::string* error);
   bool screenshot_window(unsigned long window, Screenshot* out, std::string* error);
+  // From now on, counts the top-level windows mapped on the screen
+  // (MapNotify on the root window); windows_mapped() reads the count so far.
+  bool watch_maps();
+  int windows_mapped();
   // Sends a key press and release (keysym name, e.g. "o", "space") to
   // `window` with XSendEvent: SDL takes it like a typed key.
   bool send_key(unsigned long window, const std::string& keysym_name);
@@ -70,6 +74,7 @@ class Xvfb {
   pid_t pid_ = -1;
   std::string display_;
   void* connection_ = nullptr;  // Display*
+  int windows_mapped_ = 0;
 };
 
 // A lossless side-by-side clip of two identical 320x180 eyes (25 fps,
