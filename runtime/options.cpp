@@ -115,7 +115,8 @@ const char* usage_text() {
          "  --aspect and --size are per eye, in display geometry.\n"
          "  --threads N: default, the CPUs this process may use (the output is the same bits).\n"
          "  --window W (default 30) frames are solved together and S (default 8) emitted\n"
-         "  per solve; a frame waits at most W - 1 frames. --grid: the mesh (default ~576 cells).\n";
+         "  per solve; a frame waits at most W + S frames (W - 1 with --threads 1).\n"
+         "  --grid: the mesh (default ~576 cells).\n";
 }
 
 Status parse_command_line(int argc, const char* const* argv, CommandLine* out) {
