@@ -77,7 +77,10 @@ TEST_P(display_aspect, ResizingTheWindowRetargetsToItsShape) {
                        GetParam() + " -o display --stats-json " + dir + "/stats.json");
   });
   const unsigned long win = xvfb.find_window("stereoretarget", 10.0);
-  if (win != 0) {
+  // The checks run in a lambda: a failed ASSERT leaves it, and q still goes
+  // to the window, so the player ends and is joined (returning from the test
+  // with it running would abort the process).
+  auto drive = [&] {
     WindowRect rect;
     ASSERT_TRUE(xvfb.window_rect(win, &rect));
     // The window opens at the source eye's shape: nothing to retarget yet.
@@ -91,6 +94,9 @@ TEST_P(display_aspect, ResizingTheWindowRetargetsToItsShape) {
       ASSERT_TRUE(xvfb.resize_window(win, w, h));
       EXPECT_EQ(wait_for_filled_quadrants(xvfb, win, rgb, 5.0), "");
     }
+  };
+  if (win != 0) {
+    drive();
     EXPECT_TRUE(xvfb.send_key(win, "q"));
   }
   player.join();
