@@ -326,14 +326,16 @@ TEST(Cli, FloatingWritesDebugPicturesAndSolverStats) {
 }
 
 // --window/--stride/--grid reach the solver: a 12-frame window has a latency
-// of 11 frames on one thread; 40 frames at W = 12, S = 4 are solved as windows at 0, 4,
-// ..., 28 and a final one at 32 (8 frames): 9 windows; the exported meshes
-// have the grid asked for. A grid too fine for the eye is one error line.
+// of 11 frames on one thread; 40 frames at W = 12, S = 4 are solved as
+// windows at 0, 4, ..., 28 and a final one at 32 (8 frames): 9 windows; the
+// exported meshes have the grid asked for. A grid too fine for the eye is one
+// error line.
 TEST(Cli, WindowStrideAndGridAreOptions) {
   const std::string dir = test::scratch_dir();
   const std::string in = make_sample(dir, "--size 320x180 --frames 40 --layout sbs --pan 1");
-  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --window 12 --stride 4 --grid 16x9 --threads 1 -o " + dir +
-                          "/out.nut --stats-json " + dir + "/s.json --export-warp " + dir + "/w.jsonl");
+  const auto r = retarget("-i " + in + " --aspect 4:3 --method floating --window 12 --stride 4 --grid 16x9" +
+                          " --threads 1 -o " + dir + "/out.nut --stats-json " + dir + "/s.json --export-warp " + dir +
+                          "/w.jsonl");
   ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
   const json stats = json::parse(test::read_file(dir + "/s.json"));
   EXPECT_EQ(stats["frames"], 40);
