@@ -165,6 +165,7 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
   if (settings->debug_dir) rs.debug_dir = settings->debug_dir;
   if (settings->debug_every > 0) rs.debug_every = settings->debug_every;
   rs.threads = settings->threads > 0 ? settings->threads : 1;
+  rs.borrowed_input = settings->borrowed_input != 0;
   sr_context* ctx = new (std::nothrow) sr_context;
   if (!ctx) {
     g_open_error = "out of memory";
@@ -233,6 +234,29 @@ int sr_send_frame(sr_context* ctx, const sr_picture* left, const sr_picture* rig
       return fail(ctx, sr::invalid_argument("a picture is missing or does not have the eye size given at open"));
     return fail(ctx, ctx->retargeter.commit_input(left->pts));
   });
+}
+
+int sr_send_frame_borrowed(sr_context* ctx, const sr_picture* left, const sr_picture* right, sr_release_fn release,
+                           void* opaque) {
+  if (!ctx) return no_context();
+  return guarded(&ctx->error, [&] {
+    // Views of the caller's planes (no allocation, no copy).
+    sr::Image420 eyes[2];
+    const sr_picture* pictures[2] = {left, right};
+    for (int e = 0; e < 2; ++e) {
+      const sr_picture* p = pictures[e];
+      if (!p) continue;  // commit_borrowed says which eye a source needs
+      if (!p->data[0] || !p->data[1] || !p->data[2])
+        return fail(ctx, sr::invalid_argument("a borrowed picture is missing a plane"));
+      eyes[e].wrap(p->width, p->height, p->data, p->stride);
+    }
+    if (!left) return fail(ctx, sr::invalid_argument("a borrowed picture is missing"));
+    return fail(ctx, ctx->retargeter.commit_borrowed(eyes[0], right ? &eyes[1] : nullptr, left->pts, release, opaque));
+  });
+}
+
+int sr_borrowed_frames_max(const sr_context* ctx) {
+  return ctx && ctx->retargeter.borrows_input() ? ctx->retargeter.borrowed_frames_max() : 0;
 }
 
 int sr_input_pictures(sr_context* ctx, sr_picture* left, sr_picture* right) {

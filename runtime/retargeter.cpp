@@ -6,6 +6,7 @@
 #include <limits>
 #include <system_error>
 #include <thread>
+#include <utility>
 
 #include "platform/fault_injection.h"
 #include "platform/process_stats.h"
@@ -61,7 +62,34 @@ Status resolve_output_geometry(const RetargetSettings& s, OutputGeometry* out) {
 }
 
 Retargeter::Retargeter() = default;
-Retargeter::~Retargeter() = default;
+Retargeter::~Retargeter() {
+  // The workers' threads are joined after this body (they are members), so
+  // they are drained here, before the borrowed pictures they read go back.
+  drop_render_ahead();
+  if (analysis_worker_) analysis_worker_->drain_and_restart();
+  release_borrowed();
+}
+
+void Retargeter::release_slot(Slot& slot) {
+  if (!slot.release) return;
+  const ReleaseFn release = std::exchange(slot.release, nullptr);
+  void* opaque = std::exchange(slot.release_opaque, nullptr);
+  for (Image420& eye : slot.eye) eye = Image420();  // no view of pictures given back
+  release(opaque);
+}
+
+void Retargeter::release_pulled() {
+  if (pulled_slot_ < 0) return;
+  if (last_source_ == &ring_[pulled_slot_].eye[0] || last_source_ == &ring_[pulled_slot_].eye[1]) last_source_ = nullptr;
+  release_slot(ring_[std::exchange(pulled_slot_, -1)]);
+}
+
+void Retargeter::release_borrowed() {
+  release_pulled();
+  for (int i = 0; i < ring_count_; ++i) release_slot(slot_at(i));
+  // A slot past the held ones may have been filled by a commit that failed
+  // before the frame was queued; commit_borrowed() gave those back already.
+}
 
 Status Retargeter::open(const RetargetSettings& settings) {
   drop_render_ahead();
@@ -104,6 +132,9 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // solver, both remade below).
   if (analysis_worker_) analysis_worker_->drain_and_restart();
   if (solve_worker_) solve_worker_->drain_and_restart();
+  // Nothing reads the ring now: borrowed pictures go back before it is remade.
+  release_borrowed();
+  ring_count_ = 0;
   analysis_seq_ = 0;
   analysing_ = 0;
   solve_seq_ = 0;
@@ -142,6 +173,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // analyser and the solver (whose buffers are the rest). Nothing else
   // touches ring_ until the join; a std::bad_alloc there is rethrown here.
   auto allocate_ring_pictures = [this, &settings] {
+    if (settings.borrowed_input) return;  // the caller's pictures, by commit_borrowed()
     for (Slot& slot : ring_)
       for (int e = 0; e < settings.eyes; ++e)
         slot.eye[e].allocate_unfilled(settings.source_eye.stored.width, settings.source_eye.stored.height);
@@ -285,6 +317,7 @@ std::size_t Retargeter::pool_bytes() const {
 }
 
 std::size_t Retargeter::pool_bytes_for_source(Size stored) const {
+  if (settings_.borrowed_input) return output_bytes();
   return output_bytes() + ring_.size() * static_cast<std::size_t>(settings_.eyes) *
                                       Image420::storage_bytes_for(stored.width, stored.height);
 }
@@ -300,6 +333,7 @@ void Retargeter::reset() {
     for (int64_t seq = solve_seq_ - solving_jobs_; seq < solve_seq_; ++seq)
       record_solve(solve_jobs_[seq % solve_jobs_.size()]);
   }
+  release_borrowed();
   analysis_seq_ = 0;
   analysing_ = 0;
   solve_seq_ = 0;
@@ -411,6 +445,7 @@ void Retargeter::drop_render_ahead() {
 
 Status Retargeter::input_slot(Image420** left, Image420** right) {
   if (ring_.empty()) return internal_error("retargeter used before open()");
+  if (settings_.borrowed_input) return invalid_argument("this retargeter takes borrowed frames only (commit_borrowed)");
   if (flushing_) return invalid_argument("input after flush(): reset() first");
   if (ring_count_ == static_cast<int>(ring_.size())) return Status::again();
   Slot& slot = slot_at(ring_count_);
@@ -451,6 +486,46 @@ Status Retargeter::commit_input(int64_t pts) {
   }
   analyse(job);
   return take_analysed(Take::kAll);
+}
+
+Status Retargeter::commit_borrowed(const Image420& left, const Image420* right, int64_t pts, ReleaseFn release,
+                                   void* opaque) {
+  if (ring_.empty()) return internal_error("retargeter used before open()");
+  if (!settings_.borrowed_input) return invalid_argument("this retargeter copies its input: borrowed frames need settings.borrowed_input");
+  if (flushing_) return invalid_argument("input after flush(): reset() first");
+  if (!release) return invalid_argument("a borrowed frame needs a release function");
+  const Size stored = settings_.source_eye.stored;
+  const Image420* eyes[2] = {&left, settings_.eyes == 2 ? right : nullptr};
+  for (int e = 0; e < settings_.eyes; ++e) {
+    if (!eyes[e]) return invalid_argument("a stereo source needs both eyes");
+    if (eyes[e]->width() != stored.width || eyes[e]->height() != stored.height)
+      return invalid_argument("a borrowed eye is " + std::to_string(eyes[e]->width()) + "x" +
+                              std::to_string(eyes[e]->height()) + ", the source eye " + std::to_string(stored.width) +
+                              "x" + std::to_string(stored.height));
+  }
+  if (ring_count_ == static_cast<int>(ring_.size())) return Status::again();
+  // The frame last pulled is no longer pulled_source() once input arrives;
+  // its slot may be the one this frame takes.
+  release_pulled();
+  Slot& slot = slot_at(ring_count_);
+  for (int e = 0; e < settings_.eyes; ++e) {
+    // Read only: the const is the caller's promise to us, kept.
+    uint8_t* planes[Image420::kPlanes];
+    int strides[Image420::kPlanes];
+    for (int p = 0; p < Image420::kPlanes; ++p) {
+      planes[p] = const_cast<uint8_t*>(eyes[e]->data(p));
+      strides[p] = eyes[e]->stride(p);
+    }
+    slot.eye[e].wrap(stored.width, stored.height, planes, strides);
+  }
+  slot.release = release;
+  slot.release_opaque = opaque;
+  slot_open_ = true;
+  const int held = ring_count_;
+  const Status s = commit_input(pts);
+  // Not queued (a target change failed before it): given back now.
+  if (ring_count_ == held && !s.is_ok()) release_slot(slot);
+  return s;
 }
 
 // On the analysis thread (or inline): everything of a frame that depends on
@@ -694,7 +769,9 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
 
   *frame = &out.packed;
   *pts = slot.pts;
+  release_pulled();  // the frame pulled before this one (no worker reads it)
   last_source_ = &slot.eye[geometry_.eye_source[0]];
+  if (slot.release) pulled_slot_ = ring_head_;
   ring_head_ = (ring_head_ + 1) % static_cast<int>(ring_.size());
   --ring_count_;
   --ready_;

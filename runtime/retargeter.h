@@ -66,6 +66,10 @@ struct RetargetSettings {
   std::string debug_dir;                          // --debug-dir (empty: none)
   int debug_every = 30;                           // --debug-every
   int threads = 1;                                // 2: the eyes render on two threads
+  // Frames arrive by commit_borrowed() only: the ring holds views of the
+  // caller's pictures and allocates none of its own (at 1080p sbs, the
+  // ~240 MB of a warp's ring, and the copy into it).
+  bool borrowed_input = false;
 };
 
 // What an output frame looks like, resolved from the settings.
@@ -143,6 +147,23 @@ class Retargeter {
   Status input_slot(Image420** left, Image420** right);
   Status commit_input(int64_t pts);
 
+  // The next frame in the caller's own pictures, read in place (no copy;
+  // settings.borrowed_input): the views must stay valid, unchanged, until
+  // the retargeter calls release(opaque). It calls it once per frame, on
+  // the caller's thread, inside a later pull(), commit_borrowed(), reset(),
+  // change_source(), open() or the destructor, in commit order: when the
+  // frame was pulled and the next frame arrived (until then it is
+  // pulled_source()), or when it is dropped. kAgain (the ring is full: pull
+  // first) and kInvalidArgument (pictures of the wrong size) take nothing;
+  // after any other result release is owed, and may already have been
+  // called (an error before the frame was queued).
+  using ReleaseFn = void (*)(void* opaque);
+  // The most borrowed frames held at once: the ring, and the frame last
+  // pulled (a decoder that lends its pictures needs this many more).
+  int borrowed_frames_max() const { return static_cast<int>(ring_.size()) + 1; }
+  bool borrows_input() const { return settings_.borrowed_input; }
+  Status commit_borrowed(const Image420& left, const Image420* right, int64_t pts, ReleaseFn release, void* opaque);
+
   // The next retargeted frame, packed at output_geometry().packed. The
   // pointer stays valid until the next pull(). kAgain: feed more input;
   // kEof: flushed and drained.
@@ -160,7 +181,7 @@ class Retargeter {
   }
 
   // The source eye behind the frame last pulled (output eye 0's source); valid
-  // until the next input_slot(). The display's "original" toggle shows it.
+  // until the next input_slot() or commit_borrowed(). The display's "original" toggle shows it.
   const Image420* pulled_source() const { return last_source_; }
 
   // Playback-time adaptation (--aspect display): a new per-eye target. Takes
@@ -199,7 +220,20 @@ class Retargeter {
     GridSignificance significance[2];
     WarpMesh mesh[2];  // per source eye
     int generation = 0;  // of the target it was committed under
+    // A borrowed frame (commit_borrowed): eye[] are views of the caller's
+    // pictures, given back by release(release_opaque).
+    ReleaseFn release = nullptr;
+    void* release_opaque = nullptr;
   };
+  // Gives a slot's borrowed pictures back, if it has any.
+  static void release_slot(Slot& slot);
+  // Gives back every borrowed picture (the frame last pulled, then the held
+  // ones in commit order). Only while no worker reads the ring.
+  void release_borrowed();
+  // The ring slot of the frame last pulled while its borrowed pictures are
+  // still held (its pulled_source() is valid until the next input), or -1.
+  int pulled_slot_ = -1;
+  void release_pulled();
   Slot& slot_at(int i) { return ring_[(ring_head_ + i) % ring_.size()]; }
   // Solves the `unsolved_` frames after the ready and solving ones;
   // `final_window` emits all of them and ends the scene, else the first

@@ -13,7 +13,8 @@
  *   sr_close(&ctx);
  *
  * Pictures are 8-bit planar YUV 4:2:0 (chroma ceil(w/2) x ceil(h/2)).
- * Ownership: sr_send_frame copies the caller's planes; the caller keeps them.
+ * Ownership: sr_send_frame copies the caller's planes; the caller keeps them
+ * (sr_send_frame_borrowed lends them instead, until a release callback).
  * A picture from sr_receive_frame belongs to the context and stays valid
  * until the next sr_receive_frame, sr_reset or sr_close.
  * Memory: every buffer is allocated in sr_open; send and receive never
@@ -77,6 +78,8 @@ typedef struct sr_settings {
   const char *debug_dir;        /* PNG images of the analysis every debug_every frames (NULL: none) */
   int debug_every;              /* 0: 30 */
   int threads;                  /* 1 (default) or 2: the eyes render in parallel, and the warps analyse and solve on threads of their own */
+  int borrowed_input;           /* nonzero: frames come by sr_send_frame_borrowed only, read in place; the
+                                   context allocates no input pictures (at 1080p sbs, ~240 MB for a warp) */
 } sr_settings;
 
 typedef struct sr_picture {
@@ -159,6 +162,21 @@ SR_API int sr_send_frame(sr_context *ctx, const sr_picture *left, const sr_pictu
  * sr_source_picture), so another thread may write them meanwhile. */
 SR_API int sr_input_pictures(sr_context *ctx, sr_picture *left, sr_picture *right);
 SR_API int sr_commit_input(sr_context *ctx, int64_t pts);
+/* No copy at all (a context opened with borrowed_input): the context reads
+ * the caller's own planes in place, and they must stay valid and unchanged
+ * until it calls release(opaque). It does so once per frame, in send order,
+ * on the caller's thread, inside a later call on this context (receive,
+ * send, sr_reset, sr_change_source, sr_close): once the frame was received
+ * and the next one sent (until then it is sr_source_picture), or when it is
+ * dropped. So up to sr_borrowed_frames_max frames are held at once.
+ * SR_EAGAIN (full: receive first) and SR_EINVAL take nothing: release is not
+ * called for them. After any other result release is owed, and may already
+ * have been called. pts is left->pts. */
+typedef void (*sr_release_fn)(void *opaque);
+SR_API int sr_send_frame_borrowed(sr_context *ctx, const sr_picture *left, const sr_picture *right,
+                                  sr_release_fn release, void *opaque);
+/* The most frames a borrowed_input context holds at once (0 otherwise). */
+SR_API int sr_borrowed_frames_max(const sr_context *ctx);
 SR_API int sr_receive_frame(sr_context *ctx, sr_picture *out);
 /* The warp of the frame last received, for output eye 0 or 1 (baselines too:
  * every method is a mesh; before the first frame, its grid is still right).

@@ -7,6 +7,8 @@
 
 #include <cstdint>
 #include <cstring>
+#include <memory>
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -231,6 +233,170 @@ TEST(CApi, FloatingWithWindowSettingsAndTheNoCopyInputGiveTheSameBits) {
   // The linear method differs from the warp on this content.
   s.method = "linear";
   EXPECT_FALSE(run_frames(s, 20, true) == a);
+}
+
+// The lender's side of sr_send_frame_borrowed: a pool of eye pairs, each
+// lent until its release. A released pair is overwritten at once, so a
+// context that read a frame after giving it back would change the output.
+struct Lender {
+  struct Pair {
+    Picture left, right;
+    bool lent = false;
+    int64_t frame = -1;
+    Lender* owner = nullptr;
+    Pair(int w, int h) : left(w, h, 0, 0), right(w, h, 0, 0) {}
+  };
+  std::vector<std::unique_ptr<Pair>> pairs;
+  std::vector<int64_t> released;  // frame numbers, in the order given back
+  int lent = 0, most_lent = 0;
+  Lender(int w, int h, int count) {
+    for (int i = 0; i < count; ++i) {
+      pairs.push_back(std::make_unique<Pair>(w, h));
+      pairs.back()->owner = this;
+    }
+  }
+  static void release(void* opaque) {
+    Pair* p = static_cast<Pair*>(opaque);
+    EXPECT_TRUE(p->lent) << "frame " << p->frame << " released twice";
+    p->lent = false;
+    --p->owner->lent;
+    p->owner->released.push_back(p->frame);
+    for (Picture* pic : {&p->left, &p->right})
+      for (auto& plane : pic->planes) std::fill(plane.begin(), plane.end(), 7);
+  }
+  Pair* free_pair() {
+    for (auto& p : pairs)
+      if (!p->lent) return p.get();
+    return nullptr;
+  }
+};
+
+// Frames lent by sr_send_frame_borrowed give the bits of the copying input,
+// at either thread count and for a warp and a baseline; each is given back
+// once, in send order, with at most sr_borrowed_frames_max lent at a time;
+// and the context owns no input pictures.
+TEST(CApi, BorrowedFramesGiveTheSameBitsAndComeBackOnceInOrder) {
+  for (const char* method : {"floating", "linear"})
+    for (int threads : {1, 2}) {
+      SCOPED_TRACE(std::string(method) + ", threads " + std::to_string(threads));
+      sr_settings s = settings_for(128, 72, method);
+      s.window = 8;
+      s.stride = 4;
+      s.grid_cols = 8;
+      s.grid_rows = 4;
+      s.threads = threads;
+      const std::vector<uint8_t> copied = run_frames(s, 20, false);
+      ASSERT_FALSE(copied.empty());
+      sr_context* copying = nullptr;
+      ASSERT_EQ(sr_open(&s, &copying), SR_OK);
+      const size_t copying_pool = sr_pool_bytes(copying);
+      EXPECT_EQ(sr_borrowed_frames_max(copying), 0);
+      sr_close(&copying);
+
+      s.borrowed_input = 1;
+      sr_context* ctx = nullptr;
+      ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+      const int max_lent = sr_borrowed_frames_max(ctx);
+      // The ring (W + 1, + S with two threads; 2 for a baseline) and the
+      // frame last received.
+      const bool warp = std::string(method) == "floating";
+      EXPECT_EQ(max_lent, warp ? 8 + 1 + (threads == 2 ? 4 : 0) + 1 : 3);
+      // The ring's pictures are gone from the pools: 2 eyes of 128 x 72
+      // (+ alignment) per slot.
+      EXPECT_EQ(copying_pool - sr_pool_bytes(ctx), static_cast<size_t>(max_lent - 1) * 2 * (128 * 72 + 2 * 64 * 36 + 64));
+      Lender lender(128, 72, max_lent + 1);
+      std::vector<uint8_t> luma;
+      auto take = [&] {
+        sr_picture out{};
+        while (sr_receive_frame(ctx, &out) == SR_OK)
+          for (int y = 0; y < out.height; ++y)
+            luma.insert(luma.end(), out.data[0] + y * out.stride[0], out.data[0] + y * out.stride[0] + out.width);
+      };
+      for (int i = 0; i < 20; ++i) {
+        Lender::Pair* pair = lender.free_pair();
+        ASSERT_NE(pair, nullptr) << "frame " << i << ": every picture is lent";
+        paint(pair->left.pic, i, 230);
+        paint(pair->right.pic, i + 3, 230);
+        pair->left.pic.pts = 1000 + i;
+        pair->frame = i;
+        int rc, tries = 0;
+        while ((rc = sr_send_frame_borrowed(ctx, &pair->left.pic, &pair->right.pic, &Lender::release, pair)) ==
+                   SR_EAGAIN &&
+               ++tries < 100) {  // a receive frees a slot: one try is enough
+          EXPECT_LE(lender.lent, max_lent);
+          take();
+        }
+        ASSERT_EQ(rc, SR_OK) << sr_error_message(ctx);
+        pair->lent = true;
+        lender.most_lent = std::max(lender.most_lent, ++lender.lent);
+        take();
+      }
+      EXPECT_LE(lender.most_lent, max_lent);
+      ASSERT_EQ(sr_flush(ctx), SR_OK);
+      take();
+      // The frame last received stays lent (sr_source_picture shows it).
+      EXPECT_EQ(lender.lent, 1);
+      sr_picture source{};
+      EXPECT_EQ(sr_source_picture(ctx, &source), SR_OK);
+      for (auto& p : lender.pairs)
+        if (p->frame == 19) {
+          EXPECT_EQ(source.data[0], p->left.pic.data[0]) << "the source is read in place";
+        }
+      sr_close(&ctx);
+      EXPECT_EQ(lender.lent, 0);
+      std::vector<int64_t> in_order(20);
+      for (int i = 0; i < 20; ++i) in_order[i] = i;
+      EXPECT_EQ(lender.released, in_order);
+      EXPECT_TRUE(luma == copied);
+    }
+}
+
+// What a borrowed context refuses takes nothing; a reset gives back every
+// frame held, and the copying calls are refused by name.
+TEST(CApi, BorrowedFramesAreGivenBackAtAResetAndRefusalsTakeNothing) {
+  sr_settings s = settings_for(128, 72, "floating");
+  s.window = 8;
+  s.stride = 4;
+  Lender lender(128, 72, 12);
+  sr_context* copying = nullptr;
+  ASSERT_EQ(sr_open(&s, &copying), SR_OK);
+  Lender::Pair* pair = lender.free_pair();
+  EXPECT_EQ(sr_send_frame_borrowed(copying, &pair->left.pic, &pair->right.pic, &Lender::release, pair), SR_EINVAL);
+  EXPECT_NE(std::string(sr_error_message(copying)).find("borrowed"), std::string::npos) << sr_error_message(copying);
+  sr_close(&copying);
+  EXPECT_TRUE(lender.released.empty());
+
+  s.borrowed_input = 1;
+  sr_context* ctx = nullptr;
+  ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
+  sr_picture l{}, r{};
+  EXPECT_EQ(sr_input_pictures(ctx, &l, &r), SR_EINVAL);
+  EXPECT_EQ(sr_send_frame(ctx, &pair->left.pic, &pair->right.pic), SR_EINVAL);
+  EXPECT_NE(std::string(sr_error_message(ctx)).find("borrowed"), std::string::npos) << sr_error_message(ctx);
+  Picture small(64, 72, 0, 0);
+  EXPECT_EQ(sr_send_frame_borrowed(ctx, &small.pic, &small.pic, &Lender::release, pair), SR_EINVAL);
+  EXPECT_EQ(sr_send_frame_borrowed(ctx, &pair->left.pic, nullptr, &Lender::release, pair), SR_EINVAL);
+  EXPECT_EQ(sr_send_frame_borrowed(ctx, &pair->left.pic, &pair->right.pic, nullptr, pair), SR_EINVAL);
+  EXPECT_TRUE(lender.released.empty());
+  // Five frames held (a window is 8: none is final yet), then a seek.
+  for (int i = 0; i < 5; ++i) {
+    Lender::Pair* p = lender.free_pair();
+    paint(p->left.pic, i, 230);
+    paint(p->right.pic, i, 230);
+    p->frame = i;
+    ASSERT_EQ(sr_send_frame_borrowed(ctx, &p->left.pic, &p->right.pic, &Lender::release, p), SR_OK)
+        << sr_error_message(ctx);
+    p->lent = true;
+    ++lender.lent;
+  }
+  sr_picture out{};
+  EXPECT_EQ(sr_receive_frame(ctx, &out), SR_EAGAIN);
+  EXPECT_TRUE(lender.released.empty());
+  sr_reset(ctx);
+  EXPECT_EQ(lender.released, (std::vector<int64_t>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(lender.lent, 0);
+  sr_close(&ctx);
+  EXPECT_EQ(lender.released.size(), 5u);
 }
 
 // sr_frame_significance: the emitted frame's significance, per output eye,
