@@ -24,6 +24,9 @@ struct VideoStreamInfo {
   std::optional<StereoLayout> signalled_layout;
   bool has_audio = false;
   bool is_image = false;        // a still image (PNG, JPEG): one-frame clip
+  // The stream decodes to 8-bit 4:2:0 (yuv420p): its pictures can be read
+  // in place, with no conversion (VideoReader::read_video with a keep frame).
+  bool native_420 = false;
 };
 
 }  // namespace sr

@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "io/av_util.h"
+#include "io/decoder_picture_pool.h"
 #include "io/layout_signal.h"
 
 extern "C" {
@@ -35,6 +36,8 @@ bool is_image_demuxer(const char* name) {
 
 struct VideoReader::Impl {
   std::string path;
+  // Before dec: the decoder's pictures come from it, so it outlives dec.
+  DecoderPicturePool pictures;
   AVFormatContext* fc = nullptr;
   AVCodecContext* dec = nullptr;
   AVPacket* pkt = nullptr;
@@ -205,6 +208,10 @@ struct VideoReader::Impl {
       view->wrap(info.size.width, info.size.height, keep->data, keep->linesize);  // planes 0-2
       return Status::ok();
     }
+    // A frame that needs converting into an image not made for it yet (a
+    // lender's stage allocates none until a frame needs it): made now, once.
+    if (out.width() != info.size.width || out.height() != info.size.height)
+      out.allocate_unfilled(info.size.width, info.size.height);
     Status s = convert(out);
     if (s.is_ok()) stamp(pts);
     av_frame_unref(frame);
@@ -291,6 +298,7 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
   if (ret < 0) return fail(internal_error("cannot set up the decoder of '" + path + "': " + av::error_string(ret)));
   m.dec->thread_count = decode_threads < 1 ? 1 : decode_threads;
   m.dec->pkt_timebase = st->time_base;
+  m.pictures.attach(m.dec);
   ret = avcodec_open2(m.dec, codec, nullptr);
   if (ret < 0)
     return fail(unsupported("cannot open the " + std::string(codec->name) + " decoder for '" + path +
@@ -304,6 +312,7 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
 
   VideoStreamInfo& info = m.info;
   info.size = {st->codecpar->width, st->codecpar->height};
+  info.native_420 = st->codecpar->format == AV_PIX_FMT_YUV420P || st->codecpar->format == AV_PIX_FMT_YUVJ420P;
   if (info.size.width <= 0 || info.size.height <= 0)
     return fail(unsupported("'" + path + "': the video size is unknown"));
   const AVRational fr = av_guess_frame_rate(m.fc, st, nullptr);
@@ -351,7 +360,9 @@ Status VideoReader::read_video(Image420& out, int64_t* pts) { return read_video(
 Status VideoReader::read_video(Image420& out, int64_t* pts, AVFrame* keep, Image420* view) {
   Impl& m = *impl_;
   if (!m.fc) return invalid_argument("read_video: the reader is not open");
-  if (out.width() != m.info.size.width || out.height() != m.info.size.height)
+  // With a keep frame `out` may be empty (or of an older size): it is
+  // (re)allocated only if a frame has to be converted (deliver).
+  if (!keep && (out.width() != m.info.size.width || out.height() != m.info.size.height))
     return invalid_argument("read_video: the image is " + std::to_string(out.width()) + "x" +
                             std::to_string(out.height()) + ", the stream " + std::to_string(m.info.size.width) +
                             "x" + std::to_string(m.info.size.height));

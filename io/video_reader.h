@@ -44,7 +44,8 @@ class VideoReader {
   // info().size (what a decoder of such a stream gives): the decoded frame's
   // reference moves into `keep` (unreferenced first) and `view` wraps its
   // planes, valid until `keep` is unreferenced. Any other frame is
-  // converted into `out` as read_video does, and `view` wraps `out`.
+  // converted into `out` as read_video does, and `view` wraps `out`. `out`
+  // may be empty then: it is allocated when a frame first needs converting.
   Status read_video(Image420& out, int64_t* pts, AVFrame* keep, Image420* view);
 
   // Frame size changes. By default a frame of another size than the first is

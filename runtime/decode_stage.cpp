@@ -26,28 +26,32 @@ DecodeStage::~DecodeStage() {
   av_packet_free(&scratch_packet_);
 }
 
-Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int depth) {
+Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int depth, int lend) {
+  if (lend > 0 && !threaded) return internal_error("decode: only a threaded stage lends its frames");
   readers_ = readers;
   count_ = count;
   threaded_ = threaded;
+  lend_ = lend;
   const Size size = readers[0].info().size;
   for (Frame& f : ring_)
     for (AVFrame*& r : f.ref) av_frame_free(&r);
   ring_.clear();
-  ring_.resize(threaded ? depth : 1);
+  ring_.resize(threaded ? depth + lend : 1);
   // The decoder's pictures are held, not copied (VideoReader::read_video with
   // a keep frame): the ring's depth more of them live in libav's pool.
-  for (Frame& f : ring_)
+  for (Frame& f : ring_) {
+    f.stage = this;
     for (int i = 0; i < count; ++i) {
-      f.storage[i].allocate(size.width, size.height);
+      if (lend == 0) f.storage[i].allocate(size.width, size.height);
       if (!(f.ref[i] = av_frame_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
     }
+  }
   audio_ring_.assign(kAudioRing, nullptr);
   for (AVPacket*& p : audio_ring_)
     if (!(p = av_packet_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
   if (!(scratch_packet_ = av_packet_alloc())) return Status(StatusCode::kNoMemory, "out of memory");
-  head_ = filled_ = audio_head_ = audio_count_ = 0;
-  holding_ = done_ = audio_done_ = stopping_ = false;
+  head_ = filled_ = held_ = audio_head_ = audio_count_ = 0;
+  done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
   return Status::ok();
@@ -143,15 +147,23 @@ Status DecodeStage::next(const Frame** frame) {
     return Status::ok();
   }
   std::unique_lock<std::mutex> lock(mutex_);
-  while (filled_ == 0 && !done_) {
+  if (lend_ == 0 && held_ > 0) {  // the frame held, again (it is one at a time)
+    *frame = &ring_[head_];
+    return Status::ok();
+  }
+  if (held_ >= static_cast<int>(ring_.size()))
+    return internal_error("decode: next() while every frame of the ring is held");
+  while (filled_ == held_ && !done_) {
     // A stop request must reach the caller even if the decoder is stuck
     // (a stalled pipe): it says kAgain and looks at the signal.
     if (platform::stop_signal() != 0) return Status::again();
     changed_.wait_for(lock, kWaitSlice);
   }
-  if (filled_ == 0) return end_status_;
-  holding_ = true;
-  *frame = &ring_[head_];
+  if (filled_ == held_) return end_status_;
+  Frame& f = ring_[(head_ + held_) % static_cast<int>(ring_.size())];
+  f.released = false;
+  ++held_;
+  *frame = &f;
   return Status::ok();
 }
 
@@ -163,13 +175,32 @@ void DecodeStage::release() {
     return;
   }
   std::lock_guard<std::mutex> lock(mutex_);
-  if (!holding_) return;
-  for (AVFrame* r : ring_[head_].ref)
-    if (r) av_frame_unref(r);
-  holding_ = false;
-  head_ = (head_ + 1) % static_cast<int>(ring_.size());
-  --filled_;
-  changed_.notify_all();
+  if (held_ == 0) return;
+  ring_[head_].released = true;
+  free_released();
+}
+
+void DecodeStage::release_frame(void* opaque) {
+  Frame* f = static_cast<Frame*>(opaque);
+  DecodeStage& stage = *f->stage;
+  std::lock_guard<std::mutex> lock(stage.mutex_);
+  f->released = true;
+  stage.free_released();
+}
+
+// With mutex_ held: the released frames at the head go back to the decoder.
+void DecodeStage::free_released() {
+  bool freed = false;
+  while (held_ > 0 && ring_[head_].released) {
+    for (AVFrame* r : ring_[head_].ref)
+      if (r) av_frame_unref(r);
+    ring_[head_].released = false;
+    head_ = (head_ + 1) % static_cast<int>(ring_.size());
+    --filled_;
+    --held_;
+    freed = true;
+  }
+  if (freed) changed_.notify_all();
 }
 
 Status DecodeStage::next_audio_packet(AVPacket* dst) {
@@ -202,16 +233,18 @@ Status DecodeStage::resume() {
   // The thread ended on the status (thread_main returns after any non-ok
   // one) and the consumer saw it only once the ring was empty, so nothing is
   // filled or held here.
+  if (held_ > 0) return internal_error("decode: resume() while the consumer holds frames");
   if (thread_.joinable()) thread_.join();
   const Size size = readers_[0].info().size;
   for (Frame& f : ring_)
     for (int i = 0; i < count_; ++i) {
       if (f.ref[i]) av_frame_unref(f.ref[i]);
-      if (f.storage[i].width() != size.width || f.storage[i].height() != size.height)
+      // A lending stage converts into storage made when needed (read_video).
+      if (lend_ == 0 && (f.storage[i].width() != size.width || f.storage[i].height() != size.height))
         f.storage[i].allocate(size.width, size.height);
     }
-  head_ = filled_ = 0;
-  holding_ = done_ = audio_done_ = stopping_ = false;
+  head_ = filled_ = held_ = 0;
+  done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   if (threaded_) thread_ = std::thread(&DecodeStage::thread_main, this);
   return Status::ok();

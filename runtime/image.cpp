@@ -26,7 +26,9 @@ constexpr std::size_t kHugePage = std::size_t{2} << 20;
 // only, so the tail keeps 4 kB pages and the RSS grows by nothing. Still
 // malloc-family (posix_memalign): sanitizers and the allocation-failure
 // fuzzer see it, and a failure throws std::bad_alloc as a vector would.
-uint8_t* allocate_storage(std::size_t bytes) {
+}  // namespace
+
+uint8_t* allocate_picture_memory(std::size_t bytes) {
   const bool huge = bytes >= kHugePage;
   void* p = nullptr;
   if (posix_memalign(&p, huge ? kHugePage : static_cast<std::size_t>(Image420::kAlign), bytes) != 0 || !p)
@@ -43,8 +45,6 @@ uint8_t* allocate_storage(std::size_t bytes) {
 #endif
   return static_cast<uint8_t*>(p);
 }
-
-}  // namespace
 
 std::size_t Image420::storage_bytes_for(int width, int height) {
   std::size_t total = 0;
@@ -71,7 +71,7 @@ void Image420::allocate_unfilled(int width, int height) {
     // total + kAlign, as storage_bytes_for() accounts (the padding of the
     // unaligned storage this replaced; the start is aligned now). Allocated
     // before anything changes: on std::bad_alloc the image stays as it was.
-    std::unique_ptr<uint8_t, FreeStorage> storage(allocate_storage(total + kAlign));
+    std::unique_ptr<uint8_t, FreeStorage> storage(allocate_picture_memory(total + kAlign));
     storage_ = std::move(storage);
     storage_size_ = total + kAlign;
     width_ = width;

@@ -86,6 +86,49 @@ TEST(DecodeStage, ThreadedAndInlineHandOutTheSameFramesAndAudio) {
   }
 }
 
+// A lending stage: the consumer holds up to `lend` frames at once, gives
+// them back out of order, and still gets every frame of the inline run, in
+// order, read in the decoder's own pictures (no conversion storage); the
+// decoder runs at most depth + lend frames ahead.
+TEST(DecodeStage, LendsFramesThatComeBackInAnyOrder) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 40 --fps 30 --layout sbs");
+  const Decoded inline_run = decode_all(clip, false, 4);
+  ASSERT_EQ(inline_run.frame_sums.size(), 40u);
+  VideoReader reader;
+  ASSERT_TRUE(reader.open(clip).is_ok());
+  ASSERT_TRUE(reader.info().native_420);
+  DecodeStage stage;
+  const int lend = 5;
+  ASSERT_TRUE(stage.open(&reader, 1, true, 2, lend).is_ok());
+  const Size size = reader.info().size;  // both eyes, side by side
+  EXPECT_EQ(stage.pool_bytes(), 7 * Image420::storage_bytes_for(size.width, size.height));
+  std::vector<uint32_t> sums;
+  std::vector<const DecodeStage::Frame*> held;
+  for (;;) {
+    const DecodeStage::Frame* frame = nullptr;
+    const Status s = stage.next(&frame);
+    if (!s.is_ok()) {
+      EXPECT_TRUE(s.is_eof()) << s.message();
+      break;
+    }
+    EXPECT_EQ(frame->storage[0].storage_bytes(), 0u) << "a yuv420p frame is read in place";
+    sums.push_back(checksum(frame->image[0]));
+    held.push_back(frame);
+    if (static_cast<int>(held.size()) == lend) {
+      // The decoder cannot run past the ring: 2 + 5 slots, + the frame it is in.
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      EXPECT_LE(reader.frames_decoded(), static_cast<int64_t>(sums.size()) + 2 + 1);
+      // Back newest first: the ring frees them only once the oldest is back.
+      for (auto it = held.rbegin(); it != held.rend(); ++it) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(*it));
+      held.clear();
+    }
+  }
+  for (const DecodeStage::Frame* f : held) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(f));
+  EXPECT_EQ(sums, inline_run.frame_sums);
+  stage.stop();
+}
+
 // A size change mid-stream: the stage hands out every frame of the old size,
 // then says kReconfigure; after the reader accepts the new size, resume()
 // resizes the ring and the rest comes at the new size. Threaded and inline
