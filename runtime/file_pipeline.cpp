@@ -220,14 +220,27 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   settings.debug_dir = cl.debug_dir.empty() ? nullptr : cl.debug_dir.c_str();
   settings.debug_every = cl.debug_every;
   settings.threads = std::min(cl.threads, 2);
-  // With two threads or more, decoding runs on a thread of its own. It
-  // starts before the retargeter opens, so the first frames decode while
-  // the retargeter's pools are made (a third of a short run's time).
+  // With two threads or more, the decoder's pictures go to the retargeter as
+  // they are (sr_send_frame_borrowed): it reads each eye in place, as a view
+  // into the packed frame, until it gives the frame back. That saves the copy
+  // of every frame (6 MB at 1080p sbs) and the retargeter's own ring of
+  // pictures (~240 MB for a warp); the decode stage lends as many frames as
+  // the retargeter may hold, and libav's pool holds them. Only a stream that
+  // decodes to yuv420p: any other is converted, into the copying path's
+  // storage. (The bits are the same either way: a view of an eye starts
+  // where copy_rect would copy from.)
+  const bool lend = cl.threads >= 2 && info.native_420 && (!two_files || readers[1].info().native_420);
+  settings.borrowed_input = lend ? 1 : 0;
+  // With two threads or more, decoding runs on a thread of its own. A
+  // copying run starts it before the retargeter opens, so the first frames
+  // decode while the retargeter's pools are made (a third of a short run's
+  // time); a lending one needs the retargeter's count of frames first.
   DecodeStage decode;
-  SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
+  if (!lend) SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
   Context context;
   if (const int code = sr_open(&settings, &context.ctx); code != SR_OK) return from_code(code, sr_open_error());
   sr_context* const ctx = context.ctx;
+  if (lend) SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, true, 4, sr_borrowed_frames_max(ctx)));
   Geometry geometry = output_geometry(ctx);
 
   // --- outputs
@@ -437,6 +450,10 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
         ++layout_changes;
       }
       source_eye = eye;
+      // Flushed: take input again (sr_change_source did that for a new eye).
+      // It also gives back the frame last received, which a lending decode
+      // stage needs before it resumes.
+      if (same_eye) sr_reset(ctx);
     } else {
       if (size_changed) {
         readers[0].fit_new_size();
@@ -477,15 +494,80 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
                   layout == StereoLayout::kMono ? input_copy.left : input_copy.right);
     }
   };
-  const bool copy_beside = cl.threads >= 2;
+  const bool copy_beside = cl.threads >= 2 && !lend;
   SequenceWorker input_copier;
   if (copy_beside) SR_RETURN_IF_ERROR(input_copier.start([&](int64_t) { copy_input(); }));
+  // A lending run: the decoded frame waiting for room in the retargeter.
+  const DecodeStage::Frame* lent = nullptr;
+  // The eyes of a decoded frame as pictures of the C interface: views.
+  auto eye_pictures = [&](const DecodeStage::Frame& d, sr_picture* left, sr_picture* right) {
+    auto view = [](const Image420& image, const ImageRect& r, sr_picture* out) {
+      for (int p = 0; p < Image420::kPlanes; ++p) {
+        const int shift = p == 0 ? 0 : 1;  // as copy_rect: chroma from (x >> 1, y >> 1)
+        out->data[p] = const_cast<uint8_t*>(image.data(p)) + static_cast<std::ptrdiff_t>(r.y >> shift) * image.stride(p) +
+                       (r.x >> shift);
+        out->stride[p] = image.stride(p);
+      }
+      out->width = r.width;
+      out->height = r.height;
+      out->pts = 0;
+    };
+    const Size packed{d.image[0].width(), d.image[0].height()};
+    if (two_files) {
+      view(d.image[0], ImageRect{0, 0, packed.width, packed.height}, left);
+      view(d.image[1], ImageRect{0, 0, packed.width, packed.height}, right);
+    } else {
+      view(d.image[0], eye_rect(layout, packed, 0), left);
+      if (layout != StereoLayout::kMono) view(d.image[0], eye_rect(layout, packed, 1), right);
+    }
+    left->pts = d.pts;
+  };
+  // One step of a lending run: decode a frame (unless one waits), lend it.
+  auto lend_input = [&]() -> Status {
+    if (!lent) {
+      const double t0 = platform::monotonic_seconds();
+      Status s;
+      {
+        platform::ProjectScope scope;
+        s = decode.next(&lent);
+      }
+      clock.decode += platform::monotonic_seconds() - t0;
+      if (!s.is_ok()) {
+        lent = nullptr;
+        if (s.code() == StatusCode::kReconfigure) return reopen_for_change();
+        if (s.is_again()) return Status::ok();  // a stop request while waiting for the decoder
+        if (s.is_eof()) {
+          input_done = true;
+          return Status::ok();
+        }
+        return s;
+      }
+    }
+    sr_picture left_picture{}, right_picture{};
+    eye_pictures(*lent, &left_picture, &right_picture);
+    int rc;
+    {
+      platform::ProjectScope scope;
+      rc = sr_send_frame_borrowed(ctx, &left_picture, settings.eyes == 2 ? &right_picture : nullptr,
+                                  &DecodeStage::release_frame, const_cast<DecodeStage::Frame*>(lent));
+    }
+    if (rc == SR_EAGAIN) return drain_output(1);  // full: the same frame again after
+    // Refused pictures were not taken: they go back here.
+    if (rc == SR_EINVAL) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(lent));
+    lent = nullptr;
+    SR_RETURN_IF_ERROR(context.status(rc));
+    return drain_output(1);
+  };
   auto run_input = [&]() -> Status {
   while (!input_done) {
     if ((stop_signal = platform::stop_signal()) != 0) return Status::ok();
     if ((user_quit = sink->quit_requested())) return Status::ok();
     if (cl.aspect_from_display)
       SR_RETURN_IF_ERROR(follow_display(*sink, source_eye.display, &display_wanted, context));
+    if (lend) {
+      SR_RETURN_IF_ERROR(lend_input());
+      continue;
+    }
     sr_picture left_picture{}, right_picture{};
     Status s = context.status(sr_input_pictures(ctx, &left_picture, &right_picture));
     if (s.is_again()) {
