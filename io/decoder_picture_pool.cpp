@@ -28,6 +28,15 @@ void DecoderPicturePool::attach(AVCodecContext* dec) {
   if (!dec->codec || !(dec->codec->capabilities & AV_CODEC_CAP_DR1)) return;
   dec->opaque = this;
   dec->get_buffer2 = &DecoderPicturePool::get_buffer2;
+#if FF_API_THREAD_SAFE_CALLBACKS
+  // libavcodec < 60 warns at open when frame threads meet a custom
+  // get_buffer2 not marked thread safe (it calls it from them either way).
+  // It is: the pool's state is under mutex_.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+  dec->thread_safe_callbacks = 1;
+#pragma GCC diagnostic pop
+#endif
 }
 
 AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {

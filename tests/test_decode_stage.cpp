@@ -116,9 +116,6 @@ TEST(DecodeStage, LendsFramesThatComeBackInAnyOrder) {
     sums.push_back(checksum(frame->image[0]));
     held.push_back(frame);
     if (static_cast<int>(held.size()) == lend) {
-      // The decoder cannot run past the ring: 2 + 5 slots, + the frame it is in.
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-      EXPECT_LE(reader.frames_decoded(), static_cast<int64_t>(sums.size()) + 2 + 1);
       // Back newest first: the ring frees them only once the oldest is back.
       for (auto it = held.rbegin(); it != held.rend(); ++it) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(*it));
       held.clear();
@@ -127,6 +124,24 @@ TEST(DecodeStage, LendsFramesThatComeBackInAnyOrder) {
   for (const DecodeStage::Frame* f : held) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(f));
   EXPECT_EQ(sums, inline_run.frame_sums);
   stage.stop();
+
+  // The decoder cannot run past the ring while frames are lent: 2 + 5
+  // slots, and the frame it may be inside when the ring filled.
+  VideoReader reader2;
+  ASSERT_TRUE(reader2.open(clip).is_ok());
+  DecodeStage stage2;
+  ASSERT_TRUE(stage2.open(&reader2, 1, true, 2, lend).is_ok());
+  std::vector<const DecodeStage::Frame*> lent;
+  for (int i = 0; i < lend; ++i) {
+    const DecodeStage::Frame* frame = nullptr;
+    ASSERT_TRUE(stage2.next(&frame).is_ok());
+    lent.push_back(frame);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  stage2.stop();  // the decoder's thread ends: its count is read after
+  EXPECT_LE(reader2.frames_decoded(), lend + 2 + 1);
+  EXPECT_GE(reader2.frames_decoded(), lend + 2);
+  for (const DecodeStage::Frame* f : lent) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(f));
 }
 
 // A size change mid-stream: the stage hands out every frame of the old size,

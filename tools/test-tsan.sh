@@ -2,7 +2,8 @@
 # The tests that run threads, in a thread-sanitizer build (build-tsan/): the
 # decode stage against its consumer, the whole pipeline with --threads 2
 # (replay and signals), the renderers on two threads, the retargeter with its
-# render, analysis and solve threads (CApi.FloatingWith..., Retargeter.RenderAhead...,
+# render, analysis and solve threads (CApi.FloatingWith..., CApi.BorrowedFrames... (the
+# lent input), Retargeter.RenderAhead...,
 # Retargeter.SolveThreadUnderCutsAndAResize). (The display
 # tests are left out: SDL's and X11's own threads are not instrumented.) Run by .ci/run.
 # Of the signal tests, the floating method's SIGINT case is left to the
@@ -18,4 +19,4 @@ ninja -C build-tsan stereoretarget stereoretarget-sample test_decode_stage test_
 # halt_on_error: a race fails the test that found it.
 TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 suppressions=$PWD/tools/tsan.supp" \
   ctest --test-dir build-tsan --output-on-failure -j2 --timeout 900 \
-  -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.LeavesAValidFileOfWhatWasWritten/(linear_sigint|linear_sigterm|floating_sigterm)|Renderer\.SameBitsOnAnyThread|CApi\.FloatingWithWindowSettings.*|Retargeter\.RenderAhead.*|Retargeter\.SolveThreadUnderCutsAndAResize)'
+  -R '^(DecodeStage\.|Replay\.|Faults/SignalAtFrame\.LeavesAValidFileOfWhatWasWritten/(linear_sigint|linear_sigterm|floating_sigterm)|Renderer\.SameBitsOnAnyThread|CApi\.FloatingWithWindowSettings.*|CApi\.BorrowedFrames.*|Retargeter\.RenderAhead.*|Retargeter\.SolveThreadUnderCutsAndAResize)'
