@@ -504,8 +504,8 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
     auto view = [](const Image420& image, const ImageRect& r, sr_picture* out) {
       for (int p = 0; p < Image420::kPlanes; ++p) {
         const int shift = p == 0 ? 0 : 1;  // as copy_rect: chroma from (x >> 1, y >> 1)
-        out->data[p] = const_cast<uint8_t*>(image.data(p)) + static_cast<std::ptrdiff_t>(r.y >> shift) * image.stride(p) +
-                       (r.x >> shift);
+        const std::ptrdiff_t offset = static_cast<std::ptrdiff_t>(r.y >> shift) * image.stride(p) + (r.x >> shift);
+        out->data[p] = const_cast<uint8_t*>(image.data(p)) + offset;
         out->stride[p] = image.stride(p);
       }
       out->width = r.width;

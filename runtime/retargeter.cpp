@@ -80,7 +80,8 @@ void Retargeter::release_slot(Slot& slot) {
 
 void Retargeter::release_pulled() {
   if (pulled_slot_ < 0) return;
-  if (last_source_ == &ring_[pulled_slot_].eye[0] || last_source_ == &ring_[pulled_slot_].eye[1]) last_source_ = nullptr;
+  const Slot& pulled = ring_[pulled_slot_];
+  if (last_source_ == &pulled.eye[0] || last_source_ == &pulled.eye[1]) last_source_ = nullptr;
   release_slot(ring_[std::exchange(pulled_slot_, -1)]);
 }
 
@@ -491,7 +492,8 @@ Status Retargeter::commit_input(int64_t pts) {
 Status Retargeter::commit_borrowed(const Image420& left, const Image420* right, int64_t pts, ReleaseFn release,
                                    void* opaque) {
   if (ring_.empty()) return internal_error("retargeter used before open()");
-  if (!settings_.borrowed_input) return invalid_argument("this retargeter copies its input: borrowed frames need settings.borrowed_input");
+  if (!settings_.borrowed_input)
+    return invalid_argument("this retargeter copies its input: borrowed frames need settings.borrowed_input");
   if (flushing_) return invalid_argument("input after flush(): reset() first");
   if (!release) return invalid_argument("a borrowed frame needs a release function");
   const Size stored = settings_.source_eye.stored;

@@ -303,7 +303,8 @@ TEST(CApi, BorrowedFramesGiveTheSameBitsAndComeBackOnceInOrder) {
       EXPECT_EQ(max_lent, warp ? 8 + 1 + (threads == 2 ? 4 : 0) + 1 : 3);
       // The ring's pictures are gone from the pools: 2 eyes of 128 x 72
       // (+ alignment) per slot.
-      EXPECT_EQ(copying_pool - sr_pool_bytes(ctx), static_cast<size_t>(max_lent - 1) * 2 * (128 * 72 + 2 * 64 * 36 + 64));
+      const size_t eye_bytes = 128 * 72 + 2 * 64 * 36 + 64;
+      EXPECT_EQ(copying_pool - sr_pool_bytes(ctx), static_cast<size_t>(max_lent - 1) * 2 * eye_bytes);
       Lender lender(128, 72, max_lent + 1);
       std::vector<uint8_t> luma;
       auto take = [&] {

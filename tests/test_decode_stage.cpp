@@ -117,7 +117,8 @@ TEST(DecodeStage, LendsFramesThatComeBackInAnyOrder) {
     held.push_back(frame);
     if (static_cast<int>(held.size()) == lend) {
       // Back newest first: the ring frees them only once the oldest is back.
-      for (auto it = held.rbegin(); it != held.rend(); ++it) DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(*it));
+      for (auto it = held.rbegin(); it != held.rend(); ++it)
+        DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(*it));
       held.clear();
     }
   }
