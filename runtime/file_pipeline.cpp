@@ -225,7 +225,8 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   // into the packed frame, until it gives the frame back. That saves the copy
   // of every frame (6 MB at 1080p sbs) and the retargeter's own ring of
   // pictures (~240 MB for a warp); the decode stage lends as many frames as
-  // the retargeter may hold, and libav's pool holds them. Only a stream that
+  // the retargeter may hold, from the decoder's picture pool (huge pages:
+  // io/decoder_picture_pool.h). Only a stream that
   // decodes to yuv420p: any other is converted, into the copying path's
   // storage. (The bits are the same either way: a view of an eye starts
   // where copy_rect would copy from.)
