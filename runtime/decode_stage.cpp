@@ -160,10 +160,8 @@ Status DecodeStage::next(const Frame** frame) {
     changed_.wait_for(lock, kWaitSlice);
   }
   if (filled_ == held_) return end_status_;
-  Frame& f = ring_[(head_ + held_) % static_cast<int>(ring_.size())];
-  f.released = false;
-  ++held_;
-  *frame = &f;
+  ++held_;  // free_released() left its flag false
+  *frame = &ring_[(head_ + held_ - 1) % static_cast<int>(ring_.size())];
   return Status::ok();
 }
 

@@ -80,8 +80,7 @@ void Retargeter::release_slot(Slot& slot) {
 
 void Retargeter::release_pulled() {
   if (pulled_slot_ < 0) return;
-  const Slot& pulled = ring_[pulled_slot_];
-  if (last_source_ == &pulled.eye[0] || last_source_ == &pulled.eye[1]) last_source_ = nullptr;
+  last_source_ = nullptr;  // pull() pointed it into this slot
   release_slot(ring_[std::exchange(pulled_slot_, -1)]);
 }
 
