@@ -1,7 +1,6 @@
 #include "io/decoder_picture_pool.h"
 
 #include <cstdlib>
-#include <cstring>
 #include <new>
 
 #include "runtime/image.h"
@@ -16,7 +15,7 @@ namespace sr {
 namespace {
 constexpr int kAlign = 64;  // >= libav's STRIDE_ALIGN (64 with AVX-512)
 std::size_t align_up(std::size_t v, std::size_t a) { return (v + a - 1) / a * a; }
-void free_picture(void*, uint8_t* data) { std::free(data); }
+void free_picture(void* base, uint8_t*) { std::free(base); }
 }  // namespace
 
 DecoderPicturePool::~DecoderPicturePool() {
@@ -40,18 +39,18 @@ void DecoderPicturePool::attach(AVCodecContext* dec) {
 }
 
 AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {
+  // Zeroed as libav's own pool is (av_buffer_allocz): the rows' padding
+  // then holds the same bytes in every run.
   uint8_t* data = nullptr;
+  void* base = nullptr;
   try {
-    data = allocate_picture_memory(size);
+    data = allocate_zeroed_picture_memory(size, &base);
   } catch (const std::bad_alloc&) {
     return nullptr;  // libav's ENOMEM
   }
-  // Zeroed as libav's own pool is (av_buffer_allocz): the rows' padding
-  // then holds the same bytes in every run.
-  std::memset(data, 0, size);
-  AVBufferRef* ref = av_buffer_create(data, size, &free_picture, nullptr, 0);
+  AVBufferRef* ref = av_buffer_create(data, size, &free_picture, base, 0);
   if (!ref) {
-    std::free(data);
+    std::free(base);
     return nullptr;
   }
   ++static_cast<DecoderPicturePool*>(opaque)->made_;  // under mutex_: av_buffer_pool_get calls it from get_buffer2

@@ -92,8 +92,9 @@ void sr_default_settings(sr_settings* settings) {
   settings->eyes = 2;
 }
 
-static int open_unguarded(const sr_settings* settings, sr_context** out) {
-  *out = nullptr;
+// The library's settings from the C ones; SR_OK, or an error code with
+// g_open_error saying why.
+static int retarget_settings_from(const sr_settings* settings, sr::RetargetSettings* out) {
   g_open_error.clear();
   if (!settings || settings->eyes < 1 || settings->eyes > 2) {
     g_open_error = "settings.eyes must be 1 or 2";
@@ -166,6 +167,14 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
   if (settings->debug_every > 0) rs.debug_every = settings->debug_every;
   rs.threads = settings->threads > 0 ? settings->threads : 1;
   rs.borrowed_input = settings->borrowed_input != 0;
+  *out = std::move(rs);
+  return SR_OK;
+}
+
+static int open_unguarded(const sr_settings* settings, sr_context** out) {
+  *out = nullptr;
+  sr::RetargetSettings rs;
+  if (const int code = retarget_settings_from(settings, &rs); code != SR_OK) return code;
   sr_context* ctx = new (std::nothrow) sr_context;
   if (!ctx) {
     g_open_error = "out of memory";
@@ -257,6 +266,18 @@ int sr_send_frame_borrowed(sr_context* ctx, const sr_picture* left, const sr_pic
 
 int sr_borrowed_frames_max(const sr_context* ctx) {
   return ctx && ctx->retargeter.borrows_input() ? ctx->retargeter.borrowed_frames_max() : 0;
+}
+
+int sr_borrowed_frames_for(const sr_settings* settings) {
+  sr::RetargetSettings rs;
+  int frames = 0;
+  guarded(&g_open_error, [&] {
+    const int code = retarget_settings_from(settings, &rs);
+    // The ring of Retargeter::open, and the frame last received.
+    if (code == SR_OK && rs.borrowed_input) frames = sr::Retargeter::ring_frames_for(rs) + 1;
+    return code;
+  });
+  return frames;
 }
 
 int sr_input_pictures(sr_context* ctx, sr_picture* left, sr_picture* right) {

@@ -232,16 +232,18 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   // where copy_rect would copy from.)
   const bool lend = cl.threads >= 2 && info.native_420 && (!two_files || readers[1].info().native_420);
   settings.borrowed_input = lend ? 1 : 0;
-  // With two threads or more, decoding runs on a thread of its own. A
-  // copying run starts it before the retargeter opens, so the first frames
-  // decode while the retargeter's pools are made (a third of a short run's
-  // time); a lending one needs the retargeter's count of frames first.
+  // With two threads or more, decoding runs on a thread of its own. It
+  // starts before the retargeter opens, so the first frames decode (and the
+  // decoder's pool of pictures is made and faulted in) on the other core
+  // while the retargeter's pools are made: a third of a short run's time.
+  // A lending stage holds as many more frames as the retargeter may keep.
+  const int lent_frames = lend ? sr_borrowed_frames_for(&settings) : 0;
+  if (lend && lent_frames <= 0) return from_code(SR_EINVAL, sr_open_error());
   DecodeStage decode;
-  if (!lend) SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2));
+  SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, cl.threads >= 2, 4, lent_frames));
   Context context;
   if (const int code = sr_open(&settings, &context.ctx); code != SR_OK) return from_code(code, sr_open_error());
   sr_context* const ctx = context.ctx;
-  if (lend) SR_RETURN_IF_ERROR(decode.open(readers, two_files ? 2 : 1, true, 4, sr_borrowed_frames_max(ctx)));
   Geometry geometry = output_geometry(ctx);
 
   // --- outputs

@@ -104,6 +104,9 @@ class Image420 {
 // aligned; from 2 MB on, 2 MB-aligned transparent huge pages, faulted in
 // at once. Uninitialised; std::free() frees it; std::bad_alloc on failure.
 uint8_t* allocate_picture_memory(std::size_t bytes);
+// The same, zeroed, and aligned inside a larger block: std::free(*base)
+// frees it.
+uint8_t* allocate_zeroed_picture_memory(std::size_t bytes, void** base);
 
 // Copies a rectangle of `src` (luma coordinates; x, y, width and height even
 // unless they reach the image edge) to the top-left of `dst`, which must be at

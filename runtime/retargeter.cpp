@@ -91,6 +91,11 @@ void Retargeter::release_borrowed() {
   // before the frame was queued; commit_borrowed() gave those back already.
 }
 
+int Retargeter::ring_frames_for(const RetargetSettings& settings) {
+  if (!is_warp_method(settings.method)) return 2;
+  return settings.window + 1 + (settings.threads == 2 ? settings.stride : 0);
+}
+
 Status Retargeter::open(const RetargetSettings& settings) {
   drop_render_ahead();
   settings_ = settings;
@@ -159,12 +164,8 @@ Status Retargeter::open(const RetargetSettings& settings) {
     return invalid_argument("the solver window needs 2 <= W and 1 <= S <= W, got W = " +
                             std::to_string(settings.window) + ", S = " + std::to_string(settings.stride));
 
-  // Baselines hold one frame while the next is filled; the warps hold a
-  // window and one more.
   ring_.clear();
-  // With an analysis thread, S more: it analyses the next stride of frames
-  // while the caller's thread solves and renders the last.
-  ring_.resize(warp ? settings.window + 1 + (settings.threads == 2 ? settings.stride : 0) : 2);
+  ring_.resize(ring_frames_for(settings));
   jobs_.assign(ring_.size(), AnalysisJob{});
   solve_jobs_.assign(ring_.size(), SolveJob{});
   // The ring's pictures are most of the memory (~240 MB at 1080p sbs), and

@@ -161,6 +161,11 @@ class Retargeter {
   // The most borrowed frames held at once: the ring, and the frame last
   // pulled (a decoder that lends its pictures needs this many more).
   int borrowed_frames_max() const { return static_cast<int>(ring_.size()) + 1; }
+  // The ring open(settings) makes: a baseline holds one frame while the next
+  // is filled, a warp a window and one more, and with an analysis thread S
+  // more (it analyses the next stride while the last is solved and
+  // rendered). So a decoder can size its pool before the retargeter opens.
+  static int ring_frames_for(const RetargetSettings& settings);
   bool borrows_input() const { return settings_.borrowed_input; }
   Status commit_borrowed(const Image420& left, const Image420* right, int64_t pts, ReleaseFn release, void* opaque);
 

@@ -177,6 +177,11 @@ SR_API int sr_send_frame_borrowed(sr_context *ctx, const sr_picture *left, const
                                   sr_release_fn release, void *opaque);
 /* The most frames a borrowed_input context holds at once (0 otherwise). */
 SR_API int sr_borrowed_frames_max(const sr_context *ctx);
+/* What sr_borrowed_frames_max will be for a context opened with these
+ * settings (0 when they do not ask for borrowed_input, or are not valid:
+ * sr_open_error then says why), so that a decoder can size its pool of
+ * pictures and start before the context opens. */
+SR_API int sr_borrowed_frames_for(const sr_settings *settings);
 SR_API int sr_receive_frame(sr_context *ctx, sr_picture *out);
 /* The warp of the frame last received, for output eye 0 or 1 (baselines too:
  * every method is a mesh; before the first frame, its grid is still right).

@@ -51,6 +51,8 @@ TEST(CApi, NullArgumentsAreErrorsNotCrashes) {
   EXPECT_EQ(sr_open(nullptr, &ctx), SR_EINVAL);
   EXPECT_EQ(ctx, nullptr);
   EXPECT_STREQ(sr_open_error(), "settings.eyes must be 1 or 2");
+  EXPECT_EQ(sr_borrowed_frames_for(nullptr), 0);
+  EXPECT_STREQ(sr_open_error(), "settings.eyes must be 1 or 2");
   Picture left(64, 64, 16, 0);
   EXPECT_EQ(sr_send_frame(nullptr, &left.pic, &left.pic), SR_EINVAL);
   sr_picture out{};
@@ -291,12 +293,15 @@ TEST(CApi, BorrowedFramesGiveTheSameBitsAndComeBackOnceInOrder) {
       ASSERT_EQ(sr_open(&s, &copying), SR_OK);
       const size_t copying_pool = sr_pool_bytes(copying);
       EXPECT_EQ(sr_borrowed_frames_max(copying), 0);
+      EXPECT_EQ(sr_borrowed_frames_for(&s), 0);
       sr_close(&copying);
 
       s.borrowed_input = 1;
+      const int max_before_open = sr_borrowed_frames_for(&s);
       sr_context* ctx = nullptr;
       ASSERT_EQ(sr_open(&s, &ctx), SR_OK) << sr_open_error();
       const int max_lent = sr_borrowed_frames_max(ctx);
+      EXPECT_EQ(max_before_open, max_lent) << "a decoder sizes its pool by it before the open";
       // The ring (W + 1, + S with two threads; 2 for a baseline) and the
       // frame last received.
       const bool warp = std::string(method) == "floating";
