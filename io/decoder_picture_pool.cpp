@@ -3,7 +3,7 @@
 #include <cstdlib>
 #include <new>
 
-#include "runtime/image.h"
+#include "runtime/huge_pages.h"
 
 extern "C" {
 #include <libavcodec/avcodec.h>
@@ -44,7 +44,7 @@ AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {
   uint8_t* data = nullptr;
   void* base = nullptr;
   try {
-    data = allocate_zeroed_picture_memory(size, &base);
+    data = allocate_zeroed_huge_page_memory(size, &base);
   } catch (const std::bad_alloc&) {
     return nullptr;  // libav's ENOMEM
   }

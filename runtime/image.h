@@ -96,17 +96,13 @@ class Image420 {
   struct FreeStorage {
     void operator()(uint8_t* p) const noexcept { std::free(p); }
   };
-  std::unique_ptr<uint8_t, FreeStorage> storage_;  // allocate_picture_memory()
+  // allocate_huge_page_memory() (runtime/huge_pages.h), uninitialised: allocate()
+  // fills it once, allocate_unfilled() leaves it to the first frame (a
+  // zeroing vector wrote every byte twice).
+  std::unique_ptr<uint8_t, FreeStorage> storage_;
   std::size_t storage_size_ = 0;
 };
 
-// Memory for pictures (image.cpp says why it is not plain new): 64-byte
-// aligned; from 2 MB on, 2 MB-aligned transparent huge pages, faulted in
-// at once. Uninitialised; std::free() frees it; std::bad_alloc on failure.
-uint8_t* allocate_picture_memory(std::size_t bytes);
-// The same, zeroed, and aligned inside a larger block: std::free(*base)
-// frees it.
-uint8_t* allocate_zeroed_picture_memory(std::size_t bytes, void** base);
 
 // Copies a rectangle of `src` (luma coordinates; x, y, width and height even
 // unless they reach the image edge) to the top-left of `dst`, which must be at

@@ -146,7 +146,7 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   pad_ = eyes_ * nv_;
   length_ = nx_ + ny_ + 3 * pad_;
   const std::size_t n = static_cast<std::size_t>(length_);
-  for (std::vector<double>* v : {&w_c_, &w_r_, &w_t_, &w_e_, &diag_, &b_, &free_, &extra_, &fixed_val_, &u_, &r_, &z_,
+  for (HugePageVector<double>* v : {&w_c_, &w_r_, &w_t_, &w_e_, &diag_, &b_, &free_, &extra_, &fixed_val_, &u_, &r_, &z_,
                                  &p_, &q_, &inv_sqrt_diag_, &u_ref_, &post_, &u_prev_, &u_snap_, &tl_a_, &tl_b_, &tl_c_, &tl_w_,
                                  &edge_w_c_, &edge_w_r_, &lambda_, &lambda_target_, &energy_tmp_})
     v->assign(n, 0.0);
@@ -162,12 +162,12 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   hash_gen_.assign(hash_size, 0);
   gen_ = 0;
   quad_slot_.assign(static_cast<std::size_t>(eyes_) * window_ * nq_, 0);
-  for (std::vector<int32_t>* v : {&rep_id_, &rep_frame_, &rep_eye_, &rep_v_, &rep_dir_, &prev_id_, &prev_frame_,
+  for (HugePageVector<int32_t>* v : {&rep_id_, &rep_frame_, &rep_eye_, &rep_v_, &rep_dir_, &prev_id_, &prev_frame_,
                                   &prev_eye_, &prev_v_, &prev_dir_})
     v->assign(static_cast<std::size_t>(max_objects), 0);
   edge_obj_c_.assign(n, max_objects);
   edge_obj_r_.assign(n, max_objects);
-  for (std::vector<int32_t>* v : {&obj_run_c_, &obj_run_r_})
+  for (HugePageVector<int32_t>* v : {&obj_run_c_, &obj_run_r_})
     v->assign(static_cast<std::size_t>(eyes_) * window_ * 2 * (nv_ + 1), 0);
   stiff_.assign(static_cast<std::size_t>(eyes_) * window_ * nq_, 1.0f);
   content_boost_.assign(2 * static_cast<std::size_t>(window_), 1.0f);
@@ -1384,7 +1384,7 @@ bool WarpSolver::spread_folds(double* visible_px) {
         for (int c = 0; c + 1 < nc_; ++c) {
           double move = 0;
           bool overlaps = false;
-          for (const std::vector<double>* pos : {&u_prev_, &post_}) {
+          for (const HugePageVector<double>* pos : {&u_prev_, &post_}) {
             double xa = std::numeric_limits<double>::infinity(), xb = -xa, ya = xa, yb = -xa;
             for (int k = 0; k < 4; ++k) {
               const int v = (r + (k >> 1)) * nc_ + c + (k & 1);

@@ -21,6 +21,7 @@
 #include "runtime/mesh.h"
 #include "runtime/status.h"
 #include "solver/grid_significance.h"
+#include "runtime/huge_pages.h"
 
 namespace sr {
 
@@ -241,17 +242,17 @@ class WarpSolver {
   bool fallback_ = false;
   bool has_anchor_ = false;
   int known_frames_ = 0;  // frames of u_ holding a usable warm start
-  std::vector<double> anchor_x_, anchor_y_;  // eye-major x, then y, of the last emitted frame
+  HugePageVector<double> anchor_x_, anchor_y_;  // eye-major x, then y, of the last emitted frame
 
   // Stencil (padded index space): for each node the coupling to its +1 (c),
   // +nc (r), +time and (x only) +eye neighbour; diag; linear term b; free mask.
-  std::vector<double> w_c_, w_r_, w_t_, w_e_, diag_, b_, free_, extra_;
-  std::vector<double> lambda_, lambda_target_;  // Eq. 6 weights and targets (for the reference)
-  std::vector<uint8_t> hard_;     // eliminated: hard boundary, fixed pair, clamp
-  std::vector<double> fixed_val_;  // value of eliminated nodes
-  std::vector<float> stiff_;       // per (frame, eye, quad) fold-repair multiplier
+  HugePageVector<double> w_c_, w_r_, w_t_, w_e_, diag_, b_, free_, extra_;
+  HugePageVector<double> lambda_, lambda_target_;  // Eq. 6 weights and targets (for the reference)
+  HugePageVector<uint8_t> hard_;     // eliminated: hard boundary, fixed pair, clamp
+  HugePageVector<double> fixed_val_;  // value of eliminated nodes
+  HugePageVector<float> stiff_;       // per (frame, eye, quad) fold-repair multiplier
   bool relax_faces_ = false;        // a fold repair relaxed the z-edges along the faces (z_weight())
-  std::vector<float> content_boost_;  // per (frame, low/high side): Eq. 6 multiplier while content is past the crop
+  HugePageVector<float> content_boost_;  // per (frame, low/high side): Eq. 6 multiplier while content is past the crop
 
   // Objects of the window (Eq. 2).
   struct Object {
@@ -263,48 +264,48 @@ class WarpSolver {
     double best_d2;
     double ph, qh, pv, qv;  // T for edges along c and along r: [p -q; q p]
   };
-  std::vector<Object> objects_;
+  HugePageVector<Object> objects_;
   int object_count_ = 0;
-  std::vector<int32_t> hash_key_, hash_slot_;
-  std::vector<uint32_t> hash_gen_;
+  HugePageVector<int32_t> hash_key_, hash_slot_;
+  HugePageVector<uint32_t> hash_gen_;
   uint32_t gen_ = 0;
-  std::vector<int32_t> quad_slot_;           // per (frame, eye, quad)
+  HugePageVector<int32_t> quad_slot_;           // per (frame, eye, quad)
   // Representative edges of this window by slot, and of the previous window.
-  std::vector<int32_t> rep_id_, rep_frame_, rep_eye_, rep_v_, rep_dir_;
-  std::vector<int32_t> prev_id_, prev_frame_, prev_eye_, prev_v_, prev_dir_;
+  HugePageVector<int32_t> rep_id_, rep_frame_, rep_eye_, rep_v_, rep_dir_;
+  HugePageVector<int32_t> prev_id_, prev_frame_, prev_eye_, prev_v_, prev_dir_;
   int prev_count_ = 0, prev_shift_ = 0;
-  std::vector<int32_t> edge_obj_c_, edge_obj_r_;  // per x node: owner of the edge to +1 / +nc (dummy slot if none)
+  HugePageVector<int32_t> edge_obj_c_, edge_obj_r_;  // per x node: owner of the edge to +1 / +nc (dummy slot if none)
   // The same owners as runs, per (frame, eye) block b: run k of the edges
   // along c covers vertices [obj_run_c_[o + 2k], obj_run_c_[o + 2k + 2]) and
   // belongs to obj_run_c_[o + 2k + 1], o = b * 2 (nv + 1); a run ends where
   // the owner changes, the list with v = nv. Likewise along r. Built by
   // assemble(), read by apply_objects() (the scatter of w_j T_j C as
   // broadcast products, vectorised, instead of one indexed read per edge).
-  std::vector<int32_t> obj_run_c_, obj_run_r_;
-  std::vector<double> edge_w_c_, edge_w_r_;  // Eq. 2 weight of that edge (Eq. 4 factor included, 0 for C)
+  HugePageVector<int32_t> obj_run_c_, obj_run_r_;
+  HugePageVector<double> edge_w_c_, edge_w_r_;  // Eq. 2 weight of that edge (Eq. 4 factor included, 0 for C)
   double c0_ = 0;
-  mutable std::vector<double> energy_tmp_;
+  mutable HugePageVector<double> energy_tmp_;
   // Product scratch, per object slot (+ the dummy).
-  mutable std::vector<double> obj_scratch_;
+  mutable HugePageVector<double> obj_scratch_;
   // Eq. 2 scatter scratch: per (frame, eye) block the four edge values per
   // vertex (x and y of T_h C and T_v C times w), each after nc zeros.
-  mutable std::vector<double> obj_pull_;
+  mutable HugePageVector<double> obj_pull_;
 
   // CG vectors.
-  std::vector<double> uniform_;  // the uniform scale, every frame of the window
-  std::vector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_, u_snap_;
+  HugePageVector<double> uniform_;  // the uniform scale, every frame of the window
+  HugePageVector<double> u_, r_, z_, p_, q_, inv_sqrt_diag_, u_ref_, post_, u_prev_, u_snap_;
   // Time-line preconditioner: per node the factored 2x2 (x) or scalar (y) pivots.
   // tl_w_: the z-edge coupling to the next frame, zero if either end is eliminated.
-  std::vector<double> tl_a_, tl_b_, tl_c_, tl_w_;
+  HugePageVector<double> tl_a_, tl_b_, tl_c_, tl_w_;
   // Two-level preconditioner: aggregates of about 4x4 vertices per frame (x:
   // both eyes together), the Galerkin coarse operator in band storage,
   // factored by banded Cholesky.
-  std::vector<int> agg_c_, agg_r_, node_agg_, v_agg_;  // v_agg_: aggregate of vertex v within its frame
-  std::vector<int> agg_col_start_;  // first column of each column aggregate, then nc (agg_c_ is monotone)
+  HugePageVector<int> agg_c_, agg_r_, node_agg_, v_agg_;  // v_agg_: aggregate of vertex v within its frame
+  HugePageVector<int> agg_col_start_;  // first column of each column aggregate, then nc (agg_c_ is monotone)
   int nac_ = 0, nar_ = 0, coarse_n_ = 0, coarse_bw_ = 0;
-  std::vector<double> coarse_band_, coarse_v_, tl_t_, tl_z_;
+  HugePageVector<double> coarse_band_, coarse_v_, tl_t_, tl_z_;
   // Fixed mode: per frame crop offset on the shrunk axis (shrink frame).
-  std::vector<double> crop_off_, crop_raw_;
+  HugePageVector<double> crop_off_, crop_raw_;
   double anchor_crop_ = 0;
 
   double tol_ = 0;  // tolerance with the output-size factor (settings)

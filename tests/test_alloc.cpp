@@ -3,10 +3,18 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <cstring>
+#include <vector>
 #include <random>
 
 #include "platform/alloc_counter.h"
+#include "runtime/huge_pages.h"
 #include "runtime/retargeter.h"
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 
 namespace sr {
 namespace {
@@ -82,6 +90,70 @@ TEST_P(RetargeterSteadyState, ThreeHundredFramesWithoutAllocation) {
   int64_t pts = 0;
   while (retargeter.pull(&out, &pts).is_ok()) ++pulled;
   EXPECT_EQ(pulled, total);
+}
+
+#if defined(__linux__)
+// How many of the pages of [p, p + bytes) are resident.
+std::size_t resident_pages(const void* p, std::size_t bytes) {
+  const std::size_t page = static_cast<std::size_t>(sysconf(_SC_PAGESIZE));
+  const auto start = reinterpret_cast<std::uintptr_t>(p) / page * page;
+  const std::size_t len = reinterpret_cast<std::uintptr_t>(p) + bytes - start;
+  std::vector<unsigned char> in((len + page - 1) / page);
+  if (mincore(reinterpret_cast<void*>(start), len, in.data()) != 0) return 0;
+  std::size_t n = 0;
+  for (unsigned char c : in) n += c & 1;
+  return n;
+}
+#endif
+
+// The open-time arrays: 2 MB-aligned from 2 MB on, 64-byte aligned from
+// 64 kB on, and resident as soon as they are allocated (one madvise, not a
+// page fault per 4 kB page), before anything writes them.
+TEST(HugePages, LargeArraysAreAlignedAndFaultedInAtOnce) {
+  HugePageVector<double> big(std::size_t{1} << 20, 1.5);  // 8 MB
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(big.data()) % (std::size_t{2} << 20), 0u);
+  EXPECT_EQ(big[0], 1.5);
+  EXPECT_EQ(big.back(), 1.5);
+  HugePageVector<uint8_t> mid(std::size_t{100} << 10, 7);
+  EXPECT_EQ(reinterpret_cast<std::uintptr_t>(mid.data()) % 64, 0u);
+  HugePageVector<int32_t> small(10, 3);  // operator new's
+  EXPECT_EQ(small[9], 3);
+  big.assign(10, 0.0);  // reuses the block: same capacity
+  EXPECT_EQ(big.capacity(), std::size_t{1} << 20);
+#if defined(__linux__) && defined(MADV_POPULATE_WRITE)
+  HugePageAllocator<double> allocator;
+  const std::size_t n = std::size_t{3} << 20;  // 24 MB, not yet written
+  double* raw = allocator.allocate(n);
+  const std::size_t bytes = n * sizeof(double);
+  const std::size_t pages = bytes / static_cast<std::size_t>(sysconf(_SC_PAGESIZE));
+  EXPECT_EQ(resident_pages(raw, bytes), pages) << "populated at allocation";
+  allocator.deallocate(raw, n);
+#endif
+}
+
+// The decoder's pictures come zeroed (libav's own pool is, and the padding
+// of the rows then holds the same bytes in every run), 2 MB-aligned inside
+// their block, also when the block is memory used and freed before.
+TEST(HugePages, ZeroedMemoryIsZeroAfterReuse) {
+  const std::size_t bytes = (std::size_t{6} << 20) + 12345;
+  for (int round = 0; round < 3; ++round) {
+    void* base = nullptr;
+    uint8_t* p = allocate_zeroed_huge_page_memory(bytes, &base);
+    ASSERT_NE(p, nullptr);
+    EXPECT_EQ(reinterpret_cast<std::uintptr_t>(p) % (std::size_t{2} << 20), 0u);
+    EXPECT_GE(p, static_cast<uint8_t*>(base));
+    EXPECT_LE(p - static_cast<uint8_t*>(base), std::ptrdiff_t{2} << 20);
+    std::size_t nonzero = 0;
+    for (std::size_t i = 0; i < bytes; ++i) nonzero += p[i] != 0;
+    EXPECT_EQ(nonzero, 0u) << "round " << round;
+    std::memset(p, 0xab, bytes);  // dirty, for the next round to reuse
+    std::free(base);
+    // A small block of the same heap, freed: glibc then serves the next
+    // calloc from reused memory more often.
+    void* volatile other = std::malloc(bytes / 2);
+    std::memset(other, 0xcd, bytes / 2);
+    std::free(other);
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Methods, RetargeterSteadyState,

@@ -8,6 +8,7 @@
 #include "runtime/analysis/kernels.h"
 #include "runtime/analysis/segmentation.h"
 #include "runtime/analysis/significance.h"
+#include "runtime/huge_pages.h"
 
 namespace sr {
 
@@ -35,10 +36,10 @@ struct SignificanceAnalyzer::Impl {
     analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features
     analysis::Plane8 coarse, prev_coarse;
     analysis::PlaneF colour, motion_c, depth_c, cue_a, cue_b, saliency, significance;  // cue_a, cue_b: depth, motion upscaled
-    std::vector<int32_t> ids;          // object id per analysis pixel
+    HugePageVector<int32_t> ids;          // object id per analysis pixel
     Ellipse ellipse;
     // Significant-object extents per analysis row / column (-1: none).
-    std::vector<int32_t> row_min, row_max, col_min, col_max;
+    HugePageVector<int32_t> row_min, row_max, col_min, col_max;
   } eye[2];
   analysis::Plane8 tmp8;
   analysis::PlaneF tmpf, tmpf2, tmpc, tmpc2;
@@ -48,28 +49,28 @@ struct SignificanceAnalyzer::Impl {
   analysis::GlobalMotion motion;
   analysis::DisparityMatcher matcher;
   analysis::PlaneF disp_c, conf_c, ones_c, disp_c_right, disp_a;
-  std::vector<uint32_t> hist_n, hist_y, hist_u, hist_v;
-  std::vector<int32_t> occupied;
-  std::vector<float> bin_contrast;
-  std::vector<uint16_t> colour_bin;  // per analysis pixel: its colour bin (colour_cue)
-  std::vector<uint32_t> value_hist;  // scratch histogram for percentiles
+  HugePageVector<uint32_t> hist_n, hist_y, hist_u, hist_v;
+  HugePageVector<int32_t> occupied;
+  HugePageVector<float> bin_contrast;
+  HugePageVector<uint16_t> colour_bin;  // per analysis pixel: its colour bin (colour_cue)
+  HugePageVector<uint32_t> value_hist;  // scratch histogram for percentiles
 
   analysis::VolumeSegmenter segmenter;
   // Per component of this frame, and of the previous one (for the running
   // means that make the significance volumetric).
-  std::vector<double> sal_sum, vol, prev_sal_sum, prev_vol, mean_sal, volume;
-  std::vector<double> frame_sal;
-  std::vector<int32_t> frame_pix[2];
-  std::vector<float> w;
-  std::vector<AnalysisObject> objects;
+  HugePageVector<double> sal_sum, vol, prev_sal_sum, prev_vol, mean_sal, volume;
+  HugePageVector<double> frame_sal;
+  HugePageVector<int32_t> frame_pix[2];
+  HugePageVector<float> w;
+  HugePageVector<AnalysisObject> objects;
   int object_count = 0;
 
-  std::vector<uint8_t> protect_mask;  // analysis pixels, 1 = marked by the user
+  HugePageVector<uint8_t> protect_mask;  // analysis pixels, 1 = marked by the user
   bool any_protect = false;
 
   // Grid: analysis pixel ranges of quads; ellipse unit circle.
-  std::vector<int32_t> qx0, qx1, qy0, qy1;
-  std::vector<int32_t> quad_count, touched;
+  HugePageVector<int32_t> qx0, qx1, qy0, qy1;
+  HugePageVector<int32_t> quad_count, touched;
   std::array<double, kEllipseSamples> circle_c{}, circle_s{};
 
   bool prepared = false;  // prepare() ran since the last analyze_prepared()

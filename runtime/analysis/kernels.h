@@ -8,6 +8,7 @@
 // order depends on the data), so results are the same bits on every run.
 #include <cstdint>
 #include <vector>
+#include "runtime/huge_pages.h"
 
 namespace sr::analysis {
 
@@ -15,7 +16,7 @@ namespace sr::analysis {
 template <typename T>
 struct Plane {
   int width = 0, height = 0;
-  std::vector<T> px;
+  HugePageVector<T> px;  // runtime/huge_pages.h: sized at open
   void allocate(int w, int h, T value = T{}) {
     width = w;
     height = h;

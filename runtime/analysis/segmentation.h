@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "runtime/analysis/kernels.h"
+#include "runtime/huge_pages.h"
 
 namespace sr::analysis {
 
@@ -116,46 +117,46 @@ class VolumeSegmenter {
   int32_t next_id_ = 1;
 
   // Union-find over [0, eyes * n) pixels + [eyes * n, eyes * n + prev_count) anchors.
-  std::vector<int32_t> parent_;
-  std::vector<Node> node_;
+  HugePageVector<int32_t> parent_;
+  HugePageVector<Node> node_;
 
   // Edge weights per kind, then the edges sorted by weight (counting sort;
   // bucket_[b] .. bucket_[b + 1] hold weight b). An edge is (a, b) packed a | b << 32.
-  std::vector<int32_t> w_right_, w_down_, w_stereo_, w_time_;  // -1: no edge
-  std::vector<int32_t> to_stereo_, to_time_;                   // the other end (node)
-  std::vector<int32_t> best_w_, best_j_;                       // row scratch of the candidate search
-  std::vector<uint32_t> packed_;                               // row scratch: right-eye features, one word per pixel
-  std::vector<int32_t> xr0_;                                   // row scratch: x - d, rounded
-  std::vector<uint64_t> sorted_;
-  std::vector<int32_t> bucket_, hist_;  // hist_: one histogram per weight array and eye (absent edges count in bin 0)
-  std::vector<int32_t> cursor_;         // per edge stream and weight: the next position in sorted_
-  std::vector<uint8_t> small_;  // per node: its FH component is below min_size
+  HugePageVector<int32_t> w_right_, w_down_, w_stereo_, w_time_;  // -1: no edge
+  HugePageVector<int32_t> to_stereo_, to_time_;                   // the other end (node)
+  HugePageVector<int32_t> best_w_, best_j_;                       // row scratch of the candidate search
+  HugePageVector<uint32_t> packed_;                               // row scratch: right-eye features, one word per pixel
+  HugePageVector<int32_t> xr0_;                                   // row scratch: x - d, rounded
+  HugePageVector<uint64_t> sorted_;
+  HugePageVector<int32_t> bucket_, hist_;  // hist_: one histogram per weight array and eye (absent edges count in bin 0)
+  HugePageVector<int32_t> cursor_;         // per edge stream and weight: the next position in sorted_
+  HugePageVector<uint8_t> small_;  // per node: its FH component is below min_size
   // The edges of the small-component pass (those touching a small node),
   // collected from the weight arrays in generation order with their weights,
   // then sorted by weight into sorted_ (free after the FH pass).
-  std::vector<uint64_t> small_edges_;
-  std::vector<uint16_t> small_w_;
+  HugePageVector<uint64_t> small_edges_;
+  HugePageVector<uint16_t> small_w_;
   int edges_ = 0;
   bool edges_stereo_ = false, edges_time_ = false;  // which kinds the last build_edges made
 
   // Compact components after the FH passes (pixel order of first appearance).
-  std::vector<int32_t> comp0_;        // pixel -> compact component
-  std::vector<int32_t> compact_of_;   // union-find root -> compact component (-1: none)
-  std::vector<Region> reg_;
+  HugePageVector<int32_t> comp0_;        // pixel -> compact component
+  HugePageVector<int32_t> compact_of_;   // union-find root -> compact component (-1: none)
+  HugePageVector<Region> reg_;
   int regions_ = 0;
-  std::vector<int32_t> pairs_, scount_;  // neighbouring pixels in two regions (r, q, ...); pixels per region
-  std::vector<int32_t> run_start_;       // merge_enclosed: first pixel of each run of one region (scan order)
+  HugePageVector<int32_t> pairs_, scount_;  // neighbouring pixels in two regions (r, q, ...); pixels per region
+  HugePageVector<int32_t> run_start_;       // merge_enclosed: first pixel of each run of one region (scan order)
   int runs_ = 0;
   int pairs_used_ = 0;
 
-  std::vector<int32_t> labels_[2], prev_labels_[2];
+  HugePageVector<int32_t> labels_[2], prev_labels_[2];
   Plane8 prev_feat_[2][kFeatures];
-  std::vector<int32_t> comp_of_root_;
-  std::vector<int32_t> boundary_, vote_, cand_, contact_, dcount_;
-  std::vector<double> dsum_, sy_, su_, sv_, ss_;
+  HugePageVector<int32_t> comp_of_root_;
+  HugePageVector<int32_t> boundary_, vote_, cand_, contact_, dcount_;
+  HugePageVector<double> dsum_, sy_, su_, sv_, ss_;
   int count_ = 0, prev_count_ = 0;
-  std::vector<int32_t> ids_, prev_ids_, prev_of_, comp_size_, prev_size_;
-  std::vector<uint16_t> comp_int_, prev_int_;
+  HugePageVector<int32_t> ids_, prev_ids_, prev_of_, comp_size_, prev_size_;
+  HugePageVector<uint16_t> comp_int_, prev_int_;
 };
 
 }  // namespace sr::analysis
