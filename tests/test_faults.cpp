@@ -275,6 +275,58 @@ TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
   EXPECT_EQ(err, "");
 }
 
+// A switch from side by side to top and bottom at the same eye size (a
+// 256x72 sbs frame, then 128x144 tab: each eye 128x72): the frame size and
+// the layout change at once, and nothing that depends on the eye size does.
+// The context is flushed and reset, not reopened, and takes input again:
+// before, it stayed flushed and refused the next frame. Both the copying
+// (--threads 1) and the lending input (--threads 2, whose decode stage
+// needs the frame last received back before it resumes) give every frame
+// as from the clip of its own layout alone.
+TEST(Faults, LayoutChangeAtTheSameEyeSizeResetsAndGoesOn) {
+  const std::string dir = test::scratch_dir();
+  test::make_sample(dir, "--size 128x72 --frames 10 --layout sbs --objects 2 --seed 5", "a.mkv");
+  test::make_sample(dir, "--size 128x72 --frames 10 --layout tab --objects 2 --seed 6", "b.mkv");
+  const auto made = run("cd " + dir +
+                        " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=3 a.h264"
+                        " && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=4 b.h264"
+                        " && cat a.h264 b.h264 > ab.h264");
+  ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
+  auto hashes_of = [&](const std::string& clip, int threads, std::string* err) {
+    const std::string rec = dir + "/" + clip + std::to_string(threads) + ".txt";
+    const auto r = retarget("", "-i " + dir + "/" + clip + " --aspect 4:3 --method linear --out-layout sbs --threads " +
+                                    std::to_string(threads) + " -o " + dir + "/" + clip + std::to_string(threads) +
+                                    ".mkv --record " + rec + " --stats-json " + dir + "/" + clip + ".json");
+    EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
+    if (err) *err = r.stderr_text;
+    std::vector<std::string> out;
+    std::istringstream lines(test::read_file(rec));
+    for (std::string line; std::getline(lines, line);)
+      if (!line.empty() && line[0] != '#') out.push_back(line.substr(line.rfind(',') + 2));
+    return out;
+  };
+  const std::vector<std::string> a = hashes_of("a.h264", 1, nullptr), b = hashes_of("b.h264", 1, nullptr);
+  ASSERT_EQ(a.size(), 20u);
+  ASSERT_EQ(b.size(), 20u);
+  for (int threads : {1, 2}) {
+    SCOPED_TRACE("threads " + std::to_string(threads));
+    std::string err;
+    const std::vector<std::string> ab = hashes_of("ab.h264", threads, &err);
+    ASSERT_EQ(ab.size(), 40u) << err;
+    EXPECT_TRUE(std::equal(a.begin(), a.end(), ab.begin()));
+    EXPECT_TRUE(std::equal(b.begin(), b.end(), ab.begin() + 20));
+    EXPECT_EQ(err,
+              "stereoretarget: warning: the frame size changed 1 time(s) mid-stream; reopened for each\n"
+              "stereoretarget: warning: the stereo layout changed 1 time(s) mid-stream (to tab last); reopened for "
+              "each\n");
+    const json stats = read_json(dir + "/ab.h264.json");
+    EXPECT_EQ(stats["frames"], 20);
+    EXPECT_EQ(stats["input"]["layout_changes"], 1);
+    EXPECT_EQ(stats["input"]["reopened"], 1);
+    EXPECT_EQ(stats["input"]["eye_size"], json::array({128, 72}));
+  }
+}
+
 TEST(Faults, FrameSizeChangeReopensTheStages) {
   const std::string dir = test::scratch_dir();
   const auto made = run("cd " + dir +
