@@ -28,6 +28,35 @@ test::CommandResult retarget(const std::string& env, const std::string& args) {
 
 json read_json(const std::string& path) { return json::parse(test::read_file(path)); }
 
+// DIR/ab.h264: DIR/a.mkv then DIR/b.mkv, as H.264 whose frame-packing SEI
+// (x264 sends it with each keyframe; libav gives it as stereo3d frame side
+// data) says `packing_a`, then `packing_b` (3: side by side, 4: top and
+// bottom); -bf 0: no reordering across the join. Also DIR/a.h264, b.h264.
+test::CommandResult join_with_packing_switch(const std::string& dir, int packing_a, int packing_b) {
+  return run("cd " + dir + " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=" +
+             std::to_string(packing_a) + " a.h264 && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 " +
+             "-x264-params frame-packing=" + std::to_string(packing_b) + " b.h264 && cat a.h264 b.h264 > ab.h264");
+}
+
+// The linear method (frame by frame) on DIR/CLIP with `extra` options,
+// --out-layout sbs (one packing for all: by default the output keeps the
+// packing of the first layout): the hash column of every output eye line
+// of its --record file. Its stats go to DIR/CLIP.json, its stderr to *err.
+std::vector<std::string> linear_hashes(const std::string& dir, const std::string& clip, const std::string& extra,
+                                       std::string* err) {
+  const std::string rec = dir + "/" + clip + ".txt";
+  const auto r = retarget("", "-i " + dir + "/" + clip + " --aspect 4:3 --method linear --out-layout sbs -o " + dir +
+                                  "/" + clip + ".mkv --record " + rec + " --stats-json " + dir + "/" + clip + ".json" +
+                                  extra);
+  EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
+  if (err) *err = r.stderr_text;
+  std::vector<std::string> out;
+  std::istringstream lines(test::read_file(rec));
+  for (std::string line; std::getline(lines, line);)
+    if (!line.empty() && line[0] != '#') out.push_back(line.substr(line.rfind(',') + 2));
+  return out;
+}
+
 // The K of "... holds its first K frames" (-1 if absent).
 // (No std::regex: GCC 12 under the sanitizers warns inside <regex>.)
 int64_t frames_claimed(const std::string& stderr_text) {
@@ -214,12 +243,6 @@ TEST(Faults, WindowsThatDoNotConvergeFallBackToLinear) {
   EXPECT_EQ(body(test::read_file(dir + "/floating.framecrc")), body(test::read_file(dir + "/linear.framecrc")));
 }
 
-// A stream whose frame size changes (two MPEG-2 TS joined: 2x320x180 sbs,
-// then 2x400x180): the retargeter and the decode ring are reopened for the
-// new size, the output keeps its size, every frame is retargeted at its own
-// shape (no bars), and --threads 1 and 2 give the same bits. When the reopen
-// is refused (the new pools would exceed --max-memory) the old state stays
-// and the new frames are fitted into the old size, with bars.
 // A broadcast that switches its frame packing mid-stream (here sbs-half to
 // tab-half at the same 640x360 frame, told by H.264 frame-packing SEI, as
 // libav's stereo3d frame side data): the frames after the switch are
@@ -230,32 +253,12 @@ TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
   const std::string dir = test::scratch_dir();
   test::make_sample(dir, "--size 640x360 --frames 12 --layout sbs-half --objects 2 --seed 3", "a.mkv");
   test::make_sample(dir, "--size 640x360 --frames 12 --layout tab-half --objects 2 --seed 4", "b.mkv");
-  // frame-packing 3: side by side, 4: top and bottom (x264 sends the SEI
-  // with each keyframe; -bf 0: no reordering across the join).
-  const auto made = run("cd " + dir +
-                        " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=3 a.h264"
-                        " && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=4 b.h264"
-                        " && cat a.h264 b.h264 > ab.h264");
+  const auto made = join_with_packing_switch(dir, 3, 4);
   ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
-  // The hash column of every output eye line of a --record file.
-  auto hashes_of = [&](const std::string& clip, const std::string& extra, std::string* err) {
-    const std::string rec = dir + "/" + clip + ".txt";
-    // --out-layout sbs: one packing for all (by default the output keeps
-    // the packing of the first layout).
-    const auto r = retarget("", "-i " + dir + "/" + clip + " --aspect 4:3 --method linear --out-layout sbs -o " +
-                                    dir + "/" + clip +
-                                    ".mkv --record " + rec + " --stats-json " + dir + "/" + clip + ".json" + extra);
-    EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
-    if (err) *err = r.stderr_text;
-    std::vector<std::string> out;
-    std::istringstream lines(test::read_file(rec));
-    for (std::string line; std::getline(lines, line);)
-      if (!line.empty() && line[0] != '#') out.push_back(line.substr(line.rfind(',') + 2));
-    return out;
-  };
   std::string err;
-  const std::vector<std::string> a = hashes_of("a.h264", "", nullptr), b = hashes_of("b.h264", "", nullptr);
-  const std::vector<std::string> ab = hashes_of("ab.h264", "", &err);
+  const std::vector<std::string> a = linear_hashes(dir, "a.h264", "", nullptr);
+  const std::vector<std::string> b = linear_hashes(dir, "b.h264", "", nullptr);
+  const std::vector<std::string> ab = linear_hashes(dir, "ab.h264", "", &err);
   ASSERT_EQ(a.size(), 24u);
   ASSERT_EQ(b.size(), 24u);
   ASSERT_EQ(ab.size(), 48u);
@@ -268,7 +271,7 @@ TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
   EXPECT_EQ(stats["input"]["reopened"], 0);
   EXPECT_EQ(stats["output"]["eye_size"], json::array({480, 360}));
   // --in-layout says the layout: the side data is not followed.
-  const std::vector<std::string> forced = hashes_of("ab.h264", " --in-layout sbs-half", &err);
+  const std::vector<std::string> forced = linear_hashes(dir, "ab.h264", " --in-layout sbs-half", &err);
   ASSERT_EQ(forced.size(), 48u);
   EXPECT_TRUE(std::equal(a.begin(), a.end(), forced.begin()));
   EXPECT_FALSE(std::equal(b.begin(), b.end(), forced.begin() + 24));
@@ -287,23 +290,10 @@ TEST(Faults, LayoutChangeAtTheSameEyeSizeResetsAndGoesOn) {
   const std::string dir = test::scratch_dir();
   test::make_sample(dir, "--size 128x72 --frames 10 --layout sbs --objects 2 --seed 5", "a.mkv");
   test::make_sample(dir, "--size 128x72 --frames 10 --layout tab --objects 2 --seed 6", "b.mkv");
-  const auto made = run("cd " + dir +
-                        " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=3 a.h264"
-                        " && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=4 b.h264"
-                        " && cat a.h264 b.h264 > ab.h264");
+  const auto made = join_with_packing_switch(dir, 3, 4);
   ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
   auto hashes_of = [&](const std::string& clip, int threads, std::string* err) {
-    const std::string rec = dir + "/" + clip + std::to_string(threads) + ".txt";
-    const auto r = retarget("", "-i " + dir + "/" + clip + " --aspect 4:3 --method linear --out-layout sbs --threads " +
-                                    std::to_string(threads) + " -o " + dir + "/" + clip + std::to_string(threads) +
-                                    ".mkv --record " + rec + " --stats-json " + dir + "/" + clip + ".json");
-    EXPECT_EQ(r.exit_code, 0) << r.stderr_text;
-    if (err) *err = r.stderr_text;
-    std::vector<std::string> out;
-    std::istringstream lines(test::read_file(rec));
-    for (std::string line; std::getline(lines, line);)
-      if (!line.empty() && line[0] != '#') out.push_back(line.substr(line.rfind(',') + 2));
-    return out;
+    return linear_hashes(dir, clip, " --threads " + std::to_string(threads), err);
   };
   const std::vector<std::string> a = hashes_of("a.h264", 1, nullptr), b = hashes_of("b.h264", 1, nullptr);
   ASSERT_EQ(a.size(), 20u);
@@ -327,6 +317,12 @@ TEST(Faults, LayoutChangeAtTheSameEyeSizeResetsAndGoesOn) {
   }
 }
 
+// A stream whose frame size changes (two MPEG-2 TS joined: 2x320x180 sbs,
+// then 2x400x180): the retargeter and the decode ring are reopened for the
+// new size, the output keeps its size, every frame is retargeted at its own
+// shape (no bars), and --threads 1 and 2 give the same bits. When the reopen
+// is refused (the new pools would exceed --max-memory) the old state stays
+// and the new frames are fitted into the old size, with bars.
 TEST(Faults, FrameSizeChangeReopensTheStages) {
   const std::string dir = test::scratch_dir();
   const auto made = run("cd " + dir +
