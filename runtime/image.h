@@ -103,7 +103,6 @@ class Image420 {
   std::size_t storage_size_ = 0;
 };
 
-
 // Copies a rectangle of `src` (luma coordinates; x, y, width and height even
 // unless they reach the image edge) to the top-left of `dst`, which must be at
 // least that size. Chroma follows at half resolution.

@@ -18,10 +18,10 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
+#include "runtime/huge_pages.h"
 #include "runtime/mesh.h"
 #include "runtime/status.h"
 #include "solver/grid_significance.h"
-#include "runtime/huge_pages.h"
 
 namespace sr {
 

@@ -8,6 +8,7 @@
 // order depends on the data), so results are the same bits on every run.
 #include <cstdint>
 #include <vector>
+
 #include "runtime/huge_pages.h"
 
 namespace sr::analysis {
