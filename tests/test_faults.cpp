@@ -28,11 +28,15 @@ test::CommandResult retarget(const std::string& env, const std::string& args) {
 
 json read_json(const std::string& path) { return json::parse(test::read_file(path)); }
 
-// DIR/ab.h264: DIR/a.mkv then DIR/b.mkv, as H.264 whose frame-packing SEI
-// (x264 sends it with each keyframe; libav gives it as stereo3d frame side
-// data) says `packing_a`, then `packing_b` (3: side by side, 4: top and
-// bottom); -bf 0: no reordering across the join. Also DIR/a.h264, b.h264.
-test::CommandResult join_with_packing_switch(const std::string& dir, int packing_a, int packing_b) {
+// DIR/ab.h264: the samples of `sample_a` (DIR/a.mkv) then `sample_b`
+// (DIR/b.mkv), as H.264 whose frame-packing SEI (x264 sends it with each
+// keyframe; libav gives it as stereo3d frame side data) says `packing_a`,
+// then `packing_b` (3: side by side, 4: top and bottom); -bf 0: no
+// reordering across the join. Also DIR/a.h264, b.h264.
+test::CommandResult join_with_packing_switch(const std::string& dir, const std::string& sample_a, int packing_a,
+                                             const std::string& sample_b, int packing_b) {
+  test::make_sample(dir, sample_a, "a.mkv");
+  test::make_sample(dir, sample_b, "b.mkv");
   return run("cd " + dir + " && ffmpeg -v error -y -i a.mkv -c:v libx264 -bf 0 -crf 10 -x264-params frame-packing=" +
              std::to_string(packing_a) + " a.h264 && ffmpeg -v error -y -i b.mkv -c:v libx264 -bf 0 -crf 10 " +
              "-x264-params frame-packing=" + std::to_string(packing_b) + " b.h264 && cat a.h264 b.h264 > ab.h264");
@@ -251,9 +255,8 @@ TEST(Faults, WindowsThatDoNotConvergeFallBackToLinear) {
 // frame). Before, the tab-half frames were split as side-by-side halves.
 TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
   const std::string dir = test::scratch_dir();
-  test::make_sample(dir, "--size 640x360 --frames 12 --layout sbs-half --objects 2 --seed 3", "a.mkv");
-  test::make_sample(dir, "--size 640x360 --frames 12 --layout tab-half --objects 2 --seed 4", "b.mkv");
-  const auto made = join_with_packing_switch(dir, 3, 4);
+  const auto made = join_with_packing_switch(dir, "--size 640x360 --frames 12 --layout sbs-half --objects 2 --seed 3", 3,
+                                             "--size 640x360 --frames 12 --layout tab-half --objects 2 --seed 4", 4);
   ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
   std::string err;
   const std::vector<std::string> a = linear_hashes(dir, "a.h264", "", nullptr);
@@ -288,9 +291,8 @@ TEST(Faults, StereoLayoutChangeMidStreamUnpacksTheNewLayout) {
 // as from the clip of its own layout alone.
 TEST(Faults, LayoutChangeAtTheSameEyeSizeResetsAndGoesOn) {
   const std::string dir = test::scratch_dir();
-  test::make_sample(dir, "--size 128x72 --frames 10 --layout sbs --objects 2 --seed 5", "a.mkv");
-  test::make_sample(dir, "--size 128x72 --frames 10 --layout tab --objects 2 --seed 6", "b.mkv");
-  const auto made = join_with_packing_switch(dir, 3, 4);
+  const auto made = join_with_packing_switch(dir, "--size 128x72 --frames 10 --layout sbs --objects 2 --seed 5", 3,
+                                             "--size 128x72 --frames 10 --layout tab --objects 2 --seed 6", 4);
   ASSERT_EQ(made.exit_code, 0) << made.stderr_text;
   auto hashes_of = [&](const std::string& clip, int threads, std::string* err) {
     return linear_hashes(dir, clip, " --threads " + std::to_string(threads), err);
