@@ -512,6 +512,12 @@ int64_t VideoReader::decode_errors() const { return impl_->decode_errors; }
 int64_t VideoReader::refitted_frames() const { return impl_->refitted_frames; }
 int64_t VideoReader::frames_decoded() const { return impl_->frames_decoded; }
 
+void VideoReader::reserve_pictures(int count) {
+  if (impl_->dec) impl_->pictures.reserve(impl_->dec, count);
+}
+
+int VideoReader::decoder_pictures_created() const { return impl_->pictures.pictures_created(); }
+
 void VideoReader::close() { impl_ = std::make_unique<Impl>(); }
 
 }  // namespace sr

@@ -96,6 +96,14 @@ class VideoReader {
   // with their shape kept (black bars), since every pool was sized for it.
   int64_t refitted_frames() const;
 
+  // A consumer that will hold up to `count` decoded frames at once (a
+  // lending decode stage): makes that many of the decoder's pictures now, in
+  // the background (DecoderPicturePool::reserve), instead of one by one as
+  // the decoder first needs them. Changes no bits.
+  void reserve_pictures(int count);
+  // The decoder's pictures made so far, ahead or on demand (for tests).
+  int decoder_pictures_created() const;
+
   void close();
 
  private:

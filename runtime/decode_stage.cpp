@@ -1,8 +1,8 @@
 #include "runtime/decode_stage.h"
 
-#include <new>
-
+#include <algorithm>
 #include <chrono>
+#include <new>
 
 #include "platform/stop_signal.h"
 
@@ -53,6 +53,16 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
   head_ = filled_ = held_ = audio_head_ = audio_count_ = 0;
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
+  // A lending stage's frames are the decoder's pictures: they are made at
+  // once, beside the decode (VideoReader::reserve_pictures), as many as the
+  // ring holds or the stream says it has frames (the decoder makes any more
+  // it needs itself).
+  if (lend > 0)
+    for (int i = 0; i < count; ++i) {
+      const int64_t frames = readers[i].info().frame_count;
+      const int64_t want = frames > 0 ? std::min<int64_t>(frames, depth + lend) : depth + lend;
+      readers[i].reserve_pictures(static_cast<int>(want));
+    }
   if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
   return Status::ok();
 }

@@ -4,6 +4,7 @@
 // by tools/test-tsan.sh.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <thread>
 #include <vector>
@@ -204,6 +205,66 @@ TEST(DecodeStage, ResumesAfterASizeChange) {
   EXPECT_EQ(sums[0], sums[1]);
   EXPECT_GT(audio[0], 0);
   EXPECT_EQ(audio[0], audio[1]);
+}
+
+// The decoder's pictures made ahead (VideoReader::reserve_pictures): they
+// exist before anything is decoded, the decoder takes them instead of making
+// its own (the count made is the larger of the reserve and what it needs),
+// and the frames are the same bits. A reader closed while its reserve runs
+// ends it (the sanitizer builds check that nothing leaks).
+TEST(DecodeStage, DecoderPicturesMadeAheadAreTheOnesItUses) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 40 --fps 30 --layout sbs");
+  const Decoded plain = decode_all(clip, false, 4);
+  int needed = 0;  // what the inline stage's decoder makes by itself
+  {
+    VideoReader reader;
+    ASSERT_TRUE(reader.open(clip).is_ok());
+    DecodeStage stage;
+    ASSERT_TRUE(stage.open(&reader, 1, false, 4).is_ok());
+    const DecodeStage::Frame* frame = nullptr;
+    while (stage.next(&frame).is_ok()) stage.release();
+    needed = reader.decoder_pictures_created();
+  }
+  ASSERT_GT(needed, 1);
+  for (const int ahead : {needed - 1, needed + 5}) {
+    SCOPED_TRACE(ahead);
+    VideoReader reader;
+    ASSERT_TRUE(reader.open(clip).is_ok());
+    reader.reserve_pictures(ahead);
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (reader.decoder_pictures_created() < ahead && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    EXPECT_EQ(reader.decoder_pictures_created(), ahead);
+    EXPECT_EQ(reader.frames_decoded(), 0);
+    DecodeStage stage;
+    ASSERT_TRUE(stage.open(&reader, 1, false, 4).is_ok());
+    std::vector<uint32_t> sums;
+    const DecodeStage::Frame* frame = nullptr;
+    while (stage.next(&frame).is_ok()) {
+      sums.push_back(checksum(frame->image[0]));
+      stage.release();
+    }
+    EXPECT_EQ(sums, plain.frame_sums);
+    EXPECT_EQ(reader.decoder_pictures_created(), std::max(ahead, needed));
+  }
+  // A lending stage reserves its ring (2 + 5), or the stream's 40 frames
+  // if fewer: here 7, made before the consumer takes anything.
+  {
+    VideoReader reader;
+    ASSERT_TRUE(reader.open(clip).is_ok());
+    DecodeStage stage;
+    ASSERT_TRUE(stage.open(&reader, 1, true, 2, 5).is_ok());
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
+    while (reader.decoder_pictures_created() < 7 && std::chrono::steady_clock::now() < deadline)
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    EXPECT_GE(reader.decoder_pictures_created(), 7);
+    stage.stop();
+  }
+  VideoReader closing;
+  ASSERT_TRUE(closing.open(clip).is_ok());
+  closing.reserve_pictures(1000);  // ~170 MB: closed long before that
+  closing.close();  // joins the reserve thread and frees its pictures
 }
 
 // A consumer that takes nothing: the decoder fills the ring and waits (it
