@@ -64,13 +64,15 @@ void DecoderPicturePool::reserve(const AVCodecContext* dec, int count) {
   }
   {
     std::lock_guard<std::mutex> lock(spare_mutex_);
-    drop_spares();
+    if (spare_bytes_ != bytes) {  // (none are left of another size: ensure_layout dropped them)
+      drop_spares();
+      spare_bytes_ = bytes;
+    }
     try {
       spares_.reserve(static_cast<std::size_t>(count));
     } catch (const std::bad_alloc&) {
       return;  // the decoder makes its own, as without a reserve
     }
-    spare_bytes_ = bytes;
   }
   reserve_stopping_ = false;
   try {
@@ -82,19 +84,25 @@ void DecoderPicturePool::reserve(const AVCodecContext* dec, int count) {
 
 void DecoderPicturePool::reserve_main(std::size_t bytes, int count) {
   while (!reserve_stopping_.load(std::memory_order_relaxed)) {
-    int c = created_.load();
-    if (c >= count) break;
-    if (!created_.compare_exchange_weak(c, c + 1)) continue;
+    int64_t generation = 0;
+    {
+      std::lock_guard<std::mutex> lock(spare_mutex_);
+      if (spare_bytes_ != bytes || created_ >= count || spares_.size() == spares_.capacity()) break;
+      ++created_;  // claimed: the decoder does not make this one too
+      generation = layout_generation_;
+    }
     Spare s{};
     try {
       s.data = allocate_zeroed_huge_page_memory(bytes, &s.base);
     } catch (const std::bad_alloc&) {
-      --created_;
-      break;  // the decoder meets the shortage itself, with a status
+      s.data = nullptr;  // the decoder meets the shortage itself, with a status
     }
     std::lock_guard<std::mutex> lock(spare_mutex_);
-    if (spare_bytes_ != bytes || spares_.size() == spares_.capacity()) {  // another layout now
+    if (generation != layout_generation_) {  // another layout since: created_ restarted without it
       std::free(s.base);
+      break;
+    }
+    if (!s.data) {
       --created_;
       break;
     }
@@ -115,6 +123,8 @@ AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {
     if (size == self->spare_bytes_ && !self->spares_.empty()) {
       s = self->spares_.back();
       self->spares_.pop_back();
+    } else {
+      ++self->created_;  // (the layout cannot change meanwhile: that is under mutex_, held here)
     }
   }
   if (!s.data) {
@@ -123,9 +133,10 @@ AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {
     try {
       s.data = allocate_zeroed_huge_page_memory(size, &s.base);
     } catch (const std::bad_alloc&) {
+      std::lock_guard<std::mutex> lock(self->spare_mutex_);
+      --self->created_;
       return nullptr;  // libav's ENOMEM
     }
-    ++self->created_;
   }
   AVBufferRef* ref = av_buffer_create(s.data, size, &free_picture, s.base, 0);
   if (!ref) {
@@ -154,11 +165,18 @@ bool DecoderPicturePool::ensure_layout(const AVCodecContext* dec, int width, int
     total = align_up(total + static_cast<std::size_t>(linesize_[p]) * plane_h[p], kAlign);
   }
   total += 16 + kAlign;  // as libav's pools: reads past the last row's end
-  if (pool_ && total != picture_bytes_) {
-    // Another size: the spares made for the old one are of no use.
+  if (pool_) {
+    // Another layout: the count restarts, and spares of another size are of
+    // no use (a running reserve stops at its next picture).
     std::lock_guard<std::mutex> lock(spare_mutex_);
-    spare_bytes_ = 0;
-    drop_spares();
+    ++layout_generation_;
+    created_ = 0;
+    if (total != picture_bytes_) {
+      spare_bytes_ = 0;
+      drop_spares();
+    } else {
+      created_ = static_cast<int>(spares_.size());  // zeroed memory of the same size: still good
+    }
   }
   av_buffer_pool_uninit(&pool_);
   pool_ = av_buffer_pool_init2(total, this, &DecoderPicturePool::make_picture, nullptr);

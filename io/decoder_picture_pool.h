@@ -51,8 +51,12 @@ class DecoderPicturePool {
   void stop_reserve();
   // Pictures handed to the decoder's pool so far (for tests).
   int pictures_made() const { return made_; }
-  // Pictures made so far, by the decoder or the reserve thread (for tests).
-  int pictures_created() const { return created_.load(); }
+  // Pictures made for the current size so far, by the decoder or the
+  // reserve thread (for tests).
+  int pictures_created() {
+    std::lock_guard<std::mutex> lock(spare_mutex_);
+    return created_;
+  }
 
  private:
   struct Spare {
@@ -76,11 +80,13 @@ class DecoderPicturePool {
   int made_ = 0;
 
   // Pictures the reserve thread made and the decoder has not taken yet:
-  // space for all of them is reserved before the thread starts.
+  // space for all of them is reserved before the thread starts. Guarded by
+  // spare_mutex_, as are the counts.
   std::mutex spare_mutex_;
   std::vector<Spare> spares_;
   std::size_t spare_bytes_ = 0;  // their size; 0: none wanted (another layout)
-  std::atomic<int> created_{0};
+  int created_ = 0;              // pictures of the current layout, made or being made
+  int64_t layout_generation_ = 0;  // +1 at each change of layout (created_ restarts)
   std::atomic<bool> reserve_stopping_{false};
   std::thread reserve_thread_;
 };

@@ -53,18 +53,22 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
   head_ = filled_ = held_ = audio_head_ = audio_count_ = 0;
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
+  reserve_decoder_pictures();
+  if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
+  return Status::ok();
+}
+
+void DecodeStage::reserve_decoder_pictures() {
   // A lending stage's frames are the decoder's pictures: they are made at
   // once, beside the decode (VideoReader::reserve_pictures), as many as the
   // ring holds or the stream says it has frames (the decoder makes any more
   // it needs itself).
-  if (lend > 0)
-    for (int i = 0; i < count; ++i) {
-      const int64_t frames = readers[i].info().frame_count;
-      const int64_t want = frames > 0 ? std::min<int64_t>(frames, depth + lend) : depth + lend;
-      readers[i].reserve_pictures(static_cast<int>(want));
-    }
-  if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
-  return Status::ok();
+  if (lend_ == 0) return;
+  const int64_t slots = static_cast<int64_t>(ring_.size());
+  for (int i = 0; i < count_; ++i) {
+    const int64_t frames = readers_[i].info().frame_count;
+    readers_[i].reserve_pictures(static_cast<int>(frames > 0 ? std::min(frames, slots) : slots));
+  }
 }
 
 Status DecodeStage::decode_one(Frame* frame) {
@@ -254,6 +258,7 @@ Status DecodeStage::resume() {
   head_ = filled_ = held_ = 0;
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
+  reserve_decoder_pictures();  // at the new size (the frame held is one of them)
   if (threaded_) thread_ = std::thread(&DecodeStage::thread_main, this);
   return Status::ok();
 }

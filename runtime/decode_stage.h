@@ -92,6 +92,9 @@ class DecodeStage {
 
  private:
   void thread_main();
+  // Has the readers make a lending stage's pictures ahead (at open, and at
+  // the new size after a resize).
+  void reserve_decoder_pictures();
   void free_released();
   // Decodes into `frame`; called by the thread or inline.
   Status decode_one(Frame* frame);

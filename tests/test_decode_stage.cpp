@@ -261,6 +261,42 @@ TEST(DecodeStage, DecoderPicturesMadeAheadAreTheOnesItUses) {
     EXPECT_GE(reader.decoder_pictures_created(), 7);
     stage.stop();
   }
+  // A size change under a lending stage, whose reserve starts again at the
+  // new size (the spares of the old size are dropped, never handed out):
+  // the frames are the inline stage's.
+  const auto joined = run_shell("cd " + dir +
+                                " && ffmpeg -v error -y -f lavfi -i testsrc2=size=64x48:rate=25 -frames:v 8 -c:v libx264 "
+                                "-pix_fmt yuv420p a.ts && ffmpeg -v error -y -f lavfi -i testsrc2=size=96x64:rate=25 "
+                                "-frames:v 12 -c:v libx264 -pix_fmt yuv420p b.ts && cat a.ts b.ts > ab.ts");
+  ASSERT_EQ(joined, 0);
+  std::vector<uint32_t> resized[2];
+  for (const int lend : {0, 5}) {
+    SCOPED_TRACE(lend);
+    VideoReader reader;
+    ASSERT_TRUE(reader.open(dir + "/ab.ts").is_ok());
+    reader.report_size_changes(true);
+    DecodeStage stage;
+    ASSERT_TRUE(stage.open(&reader, 1, lend > 0, 2, lend).is_ok());
+    for (;;) {
+      const DecodeStage::Frame* frame = nullptr;
+      const Status s = stage.next(&frame);
+      if (s.code() == StatusCode::kReconfigure) {
+        reader.accept_new_size();
+        ASSERT_TRUE(stage.resume().is_ok());
+        continue;
+      }
+      if (!s.is_ok()) {
+        EXPECT_TRUE(s.is_eof()) << s.message();
+        break;
+      }
+      resized[lend > 0].push_back(checksum(frame->image[0]));
+      DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(frame));
+    }
+    stage.stop();
+  }
+  EXPECT_GE(resized[0].size(), 19u);
+  EXPECT_EQ(resized[1], resized[0]);
+
   VideoReader closing;
   ASSERT_TRUE(closing.open(clip).is_ok());
   closing.reserve_pictures(1000);  // ~170 MB: closed long before that
