@@ -240,12 +240,18 @@ bool DecodeStage::audio_complete() {
 }
 
 Status DecodeStage::resume() {
-  if (end_status_.code() != StatusCode::kReconfigure)
-    return internal_error("decode: resume() without a pending size change");
-  // The thread ended on the status (thread_main returns after any non-ok
-  // one) and the consumer saw it only once the ring was empty, so nothing is
-  // filled or held here.
-  if (held_ > 0) return internal_error("decode: resume() while the consumer holds frames");
+  {
+    // Read under the lock: called too early, resume() meets a thread that
+    // may be writing end_status_ (TSan saw it).
+    std::unique_lock<std::mutex> lock(mutex_, std::defer_lock);
+    if (threaded_) lock.lock();
+    // The thread ended on the status (thread_main returns after any non-ok
+    // one) and the consumer sees it only once the ring is empty: frames not
+    // yet taken mean the change is not the consumer's yet.
+    if (end_status_.code() != StatusCode::kReconfigure || filled_ > held_)
+      return internal_error("decode: resume() without a pending size change");
+    if (held_ > 0) return internal_error("decode: resume() while the consumer holds frames");
+  }
   if (thread_.joinable()) thread_.join();
   const Size size = readers_[0].info().size;
   for (Frame& f : ring_)

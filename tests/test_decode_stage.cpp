@@ -148,7 +148,7 @@ TEST(DecodeStage, LendsFramesThatComeBackInAnyOrder) {
 
 // A size change mid-stream: the stage hands out every frame of the old size,
 // then says kReconfigure; after the reader accepts the new size, resume()
-// resizes the ring and the rest comes at the new size. Threaded and inline
+// resizes the ring and the rest comes at the new size. Threaded, inline and lending
 // give the same frames; audio queued before the change is not lost.
 TEST(DecodeStage, ResumesAfterASizeChange) {
   const std::string dir = test::scratch_dir();
@@ -158,14 +158,18 @@ TEST(DecodeStage, ResumesAfterASizeChange) {
                               "-shortest a.ts && ffmpeg -v error -y -f lavfi -i testsrc2=size=96x64:rate=25 -frames:v 6 "
                               "-c:v mpeg2video -q:v 2 b.ts && cat a.ts b.ts > ab.ts");
   ASSERT_EQ(made, 0);
-  std::vector<uint32_t> sums[2];
-  int audio[2] = {0, 0};
-  for (int threaded = 0; threaded < 2; ++threaded) {
+  // Inline, threaded, and threaded lending 5 frames (whose reserve of the
+  // decoder's pictures starts again at the new size: the spares of the old
+  // one are dropped, never handed out).
+  std::vector<uint32_t> sums[3];
+  int audio[3] = {0, 0, 0};
+  for (int threaded = 0; threaded < 3; ++threaded) {
+    SCOPED_TRACE(threaded);
     VideoReader reader;
     ASSERT_TRUE(reader.open(dir + "/ab.ts").is_ok());
     reader.report_size_changes(true);
     DecodeStage stage;
-    ASSERT_TRUE(stage.open(&reader, 1, threaded == 1, 2).is_ok());
+    ASSERT_TRUE(stage.open(&reader, 1, threaded >= 1, 2, threaded == 2 ? 5 : 0).is_ok());
     EXPECT_EQ(stage.resume().code(), StatusCode::kInternal);  // nothing to resume from
     AVPacket* packet = av_packet_alloc();
     int reconfigures = 0;
@@ -203,8 +207,10 @@ TEST(DecodeStage, ResumesAfterASizeChange) {
     EXPECT_GE(sums[threaded].size(), 11u);  // MPEG-2 in TS may lose the frame at the join
   }
   EXPECT_EQ(sums[0], sums[1]);
+  EXPECT_EQ(sums[0], sums[2]);
   EXPECT_GT(audio[0], 0);
   EXPECT_EQ(audio[0], audio[1]);
+  EXPECT_EQ(audio[0], audio[2]);
 }
 
 // The decoder's pictures made ahead (VideoReader::reserve_pictures): they
@@ -261,42 +267,6 @@ TEST(DecodeStage, DecoderPicturesMadeAheadAreTheOnesItUses) {
     EXPECT_GE(reader.decoder_pictures_created(), 7);
     stage.stop();
   }
-  // A size change under a lending stage, whose reserve starts again at the
-  // new size (the spares of the old size are dropped, never handed out):
-  // the frames are the inline stage's.
-  const auto joined = run_shell("cd " + dir +
-                                " && ffmpeg -v error -y -f lavfi -i testsrc2=size=64x48:rate=25 -frames:v 8 -c:v libx264 "
-                                "-pix_fmt yuv420p a.ts && ffmpeg -v error -y -f lavfi -i testsrc2=size=96x64:rate=25 "
-                                "-frames:v 12 -c:v libx264 -pix_fmt yuv420p b.ts && cat a.ts b.ts > ab.ts");
-  ASSERT_EQ(joined, 0);
-  std::vector<uint32_t> resized[2];
-  for (const int lend : {0, 5}) {
-    SCOPED_TRACE(lend);
-    VideoReader reader;
-    ASSERT_TRUE(reader.open(dir + "/ab.ts").is_ok());
-    reader.report_size_changes(true);
-    DecodeStage stage;
-    ASSERT_TRUE(stage.open(&reader, 1, lend > 0, 2, lend).is_ok());
-    for (;;) {
-      const DecodeStage::Frame* frame = nullptr;
-      const Status s = stage.next(&frame);
-      if (s.code() == StatusCode::kReconfigure) {
-        reader.accept_new_size();
-        ASSERT_TRUE(stage.resume().is_ok());
-        continue;
-      }
-      if (!s.is_ok()) {
-        EXPECT_TRUE(s.is_eof()) << s.message();
-        break;
-      }
-      resized[lend > 0].push_back(checksum(frame->image[0]));
-      DecodeStage::release_frame(const_cast<DecodeStage::Frame*>(frame));
-    }
-    stage.stop();
-  }
-  EXPECT_GE(resized[0].size(), 19u);
-  EXPECT_EQ(resized[1], resized[0]);
-
   VideoReader closing;
   ASSERT_TRUE(closing.open(clip).is_ok());
   closing.reserve_pictures(1000);  // ~170 MB: closed long before that
