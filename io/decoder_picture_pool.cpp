@@ -75,6 +75,8 @@ void DecoderPicturePool::reserve(const AVCodecContext* dec, int count) {
     }
   }
   reserve_stopping_ = false;
+  ++reserves_started_;
+  last_reserve_count_ = count;
   try {
     reserve_thread_ = std::thread(&DecoderPicturePool::reserve_main, this, bytes, count);
   } catch (const std::system_error&) {

@@ -51,6 +51,10 @@ class DecoderPicturePool {
   void stop_reserve();
   // Pictures handed to the decoder's pool so far (for tests).
   int pictures_made() const { return made_; }
+  // reserve() calls that started a reserve, and the count of the last one
+  // (for tests).
+  int reserves_started() const { return reserves_started_; }
+  int last_reserve_count() const { return last_reserve_count_; }
   // Pictures made for the current size so far, by the decoder or the
   // reserve thread (for tests).
   int pictures_created() {
@@ -78,6 +82,7 @@ class DecoderPicturePool {
   int linesize_[3] = {0, 0, 0};
   std::size_t offset_[3] = {0, 0, 0};
   int made_ = 0;
+  int reserves_started_ = 0, last_reserve_count_ = 0;  // the caller's thread only
 
   // Pictures the reserve thread made and the decoder has not taken yet:
   // space for all of them is reserved before the thread starts. Guarded by

@@ -517,6 +517,8 @@ void VideoReader::reserve_pictures(int count) {
 }
 
 int VideoReader::decoder_pictures_created() const { return impl_->pictures.pictures_created(); }
+int VideoReader::decoder_reserves_started() const { return impl_->pictures.reserves_started(); }
+int VideoReader::decoder_last_reserve_count() const { return impl_->pictures.last_reserve_count(); }
 
 void VideoReader::close() { impl_ = std::make_unique<Impl>(); }
 

@@ -101,8 +101,11 @@ class VideoReader {
   // the background (DecoderPicturePool::reserve), instead of one by one as
   // the decoder first needs them. Changes no bits.
   void reserve_pictures(int count);
-  // The decoder's pictures made so far, ahead or on demand (for tests).
+  // The decoder's pictures made so far, ahead or on demand; the reserves
+  // started and the last one's count (for tests).
   int decoder_pictures_created() const;
+  int decoder_reserves_started() const;
+  int decoder_last_reserve_count() const;
 
   void close();
 

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <thread>
+#include <tuple>
 #include <vector>
 
 extern "C" {
@@ -204,6 +205,7 @@ TEST(DecodeStage, ResumesAfterASizeChange) {
     stage.stop();
     av_packet_free(&packet);
     EXPECT_EQ(reconfigures, 1);
+    EXPECT_EQ(reader.decoder_reserves_started(), threaded == 2 ? 2 : 0);  // lending: at open and at the new size
     EXPECT_GE(sums[threaded].size(), 11u);  // MPEG-2 in TS may lose the frame at the join
   }
   EXPECT_EQ(sums[0], sums[1]);
@@ -254,17 +256,18 @@ TEST(DecodeStage, DecoderPicturesMadeAheadAreTheOnesItUses) {
     EXPECT_EQ(sums, plain.frame_sums);
     EXPECT_EQ(reader.decoder_pictures_created(), std::max(ahead, needed));
   }
-  // A lending stage reserves its ring (2 + 5), or the stream's 40 frames
-  // if fewer: here 7, made before the consumer takes anything.
-  {
+  // A lending stage reserves its ring (2 + 5), or the stream's frame count
+  // if fewer (40 here; 3 for a stage of 30 + 2 on a 3-frame clip); a stage
+  // that does not lend reserves nothing.
+  const std::string short_clip = test::make_sample(dir, "--size 320x180 --frames 3 --fps 30 --layout sbs", "short.mkv");
+  for (const auto& [path, lend, reserved] : {std::tuple{clip, 5, 7}, {short_clip, 30, 3}, {clip, 0, 0}}) {
+    SCOPED_TRACE(lend);
     VideoReader reader;
-    ASSERT_TRUE(reader.open(clip).is_ok());
+    ASSERT_TRUE(reader.open(path).is_ok());
     DecodeStage stage;
-    ASSERT_TRUE(stage.open(&reader, 1, true, 2, 5).is_ok());
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(20);
-    while (reader.decoder_pictures_created() < 7 && std::chrono::steady_clock::now() < deadline)
-      std::this_thread::sleep_for(std::chrono::milliseconds(2));
-    EXPECT_GE(reader.decoder_pictures_created(), 7);
+    ASSERT_TRUE(stage.open(&reader, 1, true, 2, lend).is_ok());
+    EXPECT_EQ(reader.decoder_reserves_started(), reserved > 0 ? 1 : 0);
+    EXPECT_EQ(reader.decoder_last_reserve_count(), reserved);
     stage.stop();
   }
   VideoReader closing;
