@@ -145,7 +145,6 @@ AVBufferRef* DecoderPicturePool::make_picture(void* opaque, std::size_t size) {
     std::free(s.base);
     return nullptr;
   }
-  ++self->made_;  // under mutex_: av_buffer_pool_get calls it from get_buffer2
   return ref;
 }
 

@@ -49,8 +49,6 @@ class DecoderPicturePool {
   void reserve(const AVCodecContext* dec, int count);
   // Ends the reserve thread, if any (idempotent; the destructor calls it).
   void stop_reserve();
-  // Pictures handed to the decoder's pool so far (for tests).
-  int pictures_made() const { return made_; }
   // reserve() calls that started a reserve, and the count of the last one
   // (for tests).
   int reserves_started() const { return reserves_started_; }
@@ -81,7 +79,6 @@ class DecoderPicturePool {
   std::size_t picture_bytes_ = 0;
   int linesize_[3] = {0, 0, 0};
   std::size_t offset_[3] = {0, 0, 0};
-  int made_ = 0;
   int reserves_started_ = 0, last_reserve_count_ = 0;  // the caller's thread only
 
   // Pictures the reserve thread made and the decoder has not taken yet:
