@@ -32,6 +32,38 @@ bool is_image_demuxer(const char* name) {
   return n.find("image2") != std::string_view::npos || n.find("_pipe") != std::string_view::npos;
 }
 
+// Whether the container's header already says what avformat_find_stream_info
+// would find for the streams we use, so that the probe can be skipped (as
+// mpv does for these two formats). The probe decodes the first frames on
+// one thread, in a decoder of its own, before anything else can start
+// (0.15 s at 1080p sbs, with the other core idle), and the decoder decodes
+// them again. Matroska and MP4/MOV headers give the size, the codec's
+// configuration (extradata), the frame rate and the duration; what they
+// lack is the pixel format, which the codec's parser reads from the first
+// packet (first_video_packet). Anything less (a variable or unknown frame
+// rate, no extradata) is probed, as is a file with audio (below) and every
+// other format.
+bool header_describes_streams(const AVFormatContext* fc, int video_index) {
+  const std::string_view name = fc->iformat->name;
+  if (name != "matroska,webm" && name != "mov,mp4,m4a,3gp,3g2,mj2") return false;
+  if (fc->ctx_flags & AVFMTCTX_NOHEADER) return false;
+  const AVStream* v = fc->streams[video_index];
+  const AVCodecParameters* vp = v->codecpar;
+  // A constant rate the header states: av_guess_frame_rate then returns it
+  // with or without the probe.
+  const bool constant_rate = v->avg_frame_rate.num > 0 && v->avg_frame_rate.den > 0 &&
+                             av_cmp_q(v->avg_frame_rate, v->r_frame_rate) == 0;
+  if (vp->width <= 0 || vp->height <= 0 || vp->extradata_size <= 0 || !constant_rate) return false;
+  // Audio is always probed: the probe's decoder sets the codec's frame size,
+  // from which libavformat gives each packet its duration. Without it a
+  // stream copy of AAC from Matroska loses its last packet in MP4 (the
+  // muxer has no duration for it) and the copy's track duration in
+  // Matroska is one frame short.
+  for (unsigned i = 0; i < fc->nb_streams; ++i)
+    if (fc->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_AUDIO) return false;
+  return true;
+}
+
 }  // namespace
 
 struct VideoReader::Impl {
@@ -62,7 +94,8 @@ struct VideoReader::Impl {
   int64_t refitted_frames = 0;  // frames of another size than the first, fitted into it
   int64_t frames_decoded = 0;
   std::string first_error;  // first demux/decode error, reported if nothing decoded
-  bool packet_pending = false;  // pkt holds a video packet the decoder refused (EAGAIN)
+  bool probed = false;          // avformat_find_stream_info ran (header_describes_streams)
+  bool packet_pending = false;  // pkt holds a video packet not yet sent (refused with EAGAIN, or the first)
   bool input_done = false;      // demuxer reached its end (or failed)
   bool flushing = false;        // null packet sent to the decoder
   bool video_done = false;      // decoder returned EOF
@@ -85,6 +118,7 @@ struct VideoReader::Impl {
 
   ~Impl() { release(); }
   Status next_frame();
+  void first_video_packet();
 
   void release() {
     sws_freeContext(sws);
@@ -238,8 +272,9 @@ VideoReader::VideoReader() : impl_(std::make_unique<Impl>()) {}
 VideoReader::~VideoReader() = default;
 
 const VideoStreamInfo& VideoReader::info() const { return impl_->info; }
+bool VideoReader::probed_streams() const { return impl_->probed; }
 
-Status VideoReader::open(const std::string& path, int decode_threads) {
+Status VideoReader::open(const std::string& path, int decode_threads, StreamProbe probe) {
   close();
   Impl& m = *impl_;
   m.path = path;
@@ -252,14 +287,21 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
       return invalid_argument("'" + path + "' is not a media file (" + av::error_string(ret) + ")");
     return io_error("cannot open '" + path + "': " + av::error_string(ret));
   }
-  ret = avformat_find_stream_info(m.fc, nullptr);
-  if (ret < 0) {
-    const Status s = invalid_argument("cannot read '" + path + "': " + av::error_string(ret));
-    close();
-    return s;
-  }
+  // Without the probe, the streams are the header's; av_find_best_stream
+  // picks among them as it would after it.
   const AVCodec* codec = nullptr;
   ret = av_find_best_stream(m.fc, AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
+  m.probed = probe == StreamProbe::kAlways || ret < 0 || !header_describes_streams(m.fc, ret);
+  if (m.probed) {
+    ret = avformat_find_stream_info(m.fc, nullptr);
+    if (ret < 0) {
+      const Status s = invalid_argument("cannot read '" + path + "': " + av::error_string(ret));
+      close();
+      return s;
+    }
+    codec = nullptr;
+    ret = av_find_best_stream(m.fc, AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
+  }
   if (ret < 0) {
     Status s = ret == AVERROR_DECODER_NOT_FOUND
                    ? unsupported("'" + path + "': no decoder for its video codec")
@@ -292,6 +334,13 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
     close();
     return s;
   };
+  m.pkt = av_packet_alloc();
+  m.frame = av_frame_alloc();
+  bool alloc_ok = m.pkt && m.frame;
+  for (AVPacket*& p : m.ring) alloc_ok = alloc_ok && (p = av_packet_alloc()) != nullptr;
+  if (!alloc_ok) return fail({StatusCode::kNoMemory, "out of memory opening '" + path + "'"});
+  if (!m.probed) m.first_video_packet();
+
   m.dec = avcodec_alloc_context3(codec);
   if (!m.dec) return fail({StatusCode::kNoMemory, "out of memory opening '" + path + "'"});
   ret = avcodec_parameters_to_context(m.dec, st->codecpar);
@@ -303,12 +352,6 @@ Status VideoReader::open(const std::string& path, int decode_threads) {
   if (ret < 0)
     return fail(unsupported("cannot open the " + std::string(codec->name) + " decoder for '" + path +
                             "': " + av::error_string(ret)));
-
-  m.pkt = av_packet_alloc();
-  m.frame = av_frame_alloc();
-  bool alloc_ok = m.pkt && m.frame;
-  for (AVPacket*& p : m.ring) alloc_ok = alloc_ok && (p = av_packet_alloc()) != nullptr;
-  if (!alloc_ok) return fail({StatusCode::kNoMemory, "out of memory opening '" + path + "'"});
 
   VideoStreamInfo& info = m.info;
   info.size = {st->codecpar->width, st->codecpar->height};
@@ -385,6 +428,37 @@ Status VideoReader::read_video(Image420& out, int64_t* pts, AVFrame* keep, Image
     return Status(StatusCode::kReconfigure, "frame size or stereo layout changed");
   }
   return m.deliver(out, pts, keep, view);
+}
+
+// Without the probe: reads up to the first video packet (queueing the audio
+// before it) and leaves it in pkt for next_frame to send first. The codec's
+// parser reads the pixel format from it, as the probe's decoder would have
+// (the H.264 and HEVC parsers do, from the slice's parameter sets); a codec
+// whose parser does not leaves it unknown, and the stream is then treated as
+// one to convert (info.native_420 false): slower, the same frames.
+void VideoReader::Impl::first_video_packet() {
+  for (;;) {
+    if (demux() == AVERROR_EOF) return;  // next_frame reports a stream without video
+    if (pkt->stream_index == audio_index) {
+      queue_audio(pkt);
+      continue;
+    }
+    if (pkt->stream_index == video_index && pkt->size > 0) break;
+    av_packet_unref(pkt);
+  }
+  packet_pending = true;
+  AVCodecParameters* par = fc->streams[video_index]->codecpar;
+  AVCodecParserContext* parser = av_parser_init(par->codec_id);
+  AVCodecContext* header = avcodec_alloc_context3(nullptr);
+  if (parser && header && avcodec_parameters_to_context(header, par) >= 0) {
+    parser->flags |= PARSER_FLAG_COMPLETE_FRAMES;
+    uint8_t* out = nullptr;
+    int out_size = 0;
+    av_parser_parse2(parser, header, &out, &out_size, pkt->data, pkt->size, pkt->pts, pkt->dts, pkt->pos);
+    if (parser->format >= 0 && parser->width == par->width && parser->height == par->height) par->format = parser->format;
+  }
+  avcodec_free_context(&header);
+  av_parser_close(parser);
 }
 
 // Decodes until m.frame holds the next frame (counted in frames_decoded):

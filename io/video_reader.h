@@ -27,12 +27,21 @@ class VideoReader {
   VideoReader(const VideoReader&) = delete;
   VideoReader& operator=(const VideoReader&) = delete;
 
+  // Whether open() runs libavformat's stream probe (avformat_find_stream_info,
+  // which decodes the first frames). kWhenNeeded skips it for a Matroska or
+  // MP4/MOV file without audio whose header describes its video (the size,
+  // the codec's configuration, a constant frame rate); the info() and the
+  // frames are the same either way.
+  enum class StreamProbe { kWhenNeeded, kAlways };
+
   // Opens `path` and its best video stream; `decode_threads` >= 1.
   // Errors: file missing or unreadable (kIoError), not a media file, no video
   // stream, no decoder (kInvalidArgument / kUnsupported), each with a message
   // that names the path.
-  Status open(const std::string& path, int decode_threads = 1);
+  Status open(const std::string& path, int decode_threads = 1, StreamProbe probe = StreamProbe::kWhenNeeded);
   const VideoStreamInfo& info() const;
+  // Whether open() ran the stream probe.
+  bool probed_streams() const;
 
   // Decodes the next frame into `out`, which must be allocated at
   // info().size; `pts` is in info().time_base (frames without a timestamp get

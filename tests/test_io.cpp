@@ -115,10 +115,12 @@ void write_clip(const WriterSettings& s, std::vector<Image420>* frames = nullptr
 
 // Reads every frame (bounded, so a reader bug cannot hang the test).
 Status read_all(const std::string& path, std::vector<Image420>* frames, std::vector<int64_t>* pts,
-                VideoStreamInfo* info_out = nullptr) {
+                VideoStreamInfo* info_out = nullptr,
+                VideoReader::StreamProbe probe = VideoReader::StreamProbe::kWhenNeeded, bool* probed = nullptr) {
   VideoReader r;
-  SR_RETURN_IF_ERROR(r.open(path));
+  SR_RETURN_IF_ERROR(r.open(path, 1, probe));
   if (info_out) *info_out = r.info();
+  if (probed) *probed = r.probed_streams();
   Image420 img;
   img.allocate(r.info().size.width, r.info().size.height);
   for (int i = 0; i < 10000; ++i) {
@@ -186,6 +188,61 @@ TEST_P(EncodedRoundTrip, KeepsFramesRateAndPixels) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Containers, EncodedRoundTrip, ::testing::Values("mkv", "mp4", "mov", "nut"));
+
+// Matroska and MP4/MOV files without audio are opened without libavformat's
+// stream probe (its decoder would decode the first frames once more): the
+// info the reader gives, the pixel format the parser reads from the first
+// packet (native_420) included, and every frame and timestamp are those of
+// a probed open. A format without such a header (NUT), and a file with
+// audio, are still probed.
+TEST(VideoIo, HeaderDescribedStreamsAreNotProbedAndReadTheSame) {
+  struct Case {
+    const char* name;
+    StereoLayout layout;
+    bool audio;
+    bool expect_probe;
+  };
+  const Case cases[] = {{"sbs.mkv", StereoLayout::kSbs, false, false}, {"mono.mkv", StereoLayout::kMono, false, false},
+                        {"tab.mp4", StereoLayout::kTab, false, false},  {"mono.mov", StereoLayout::kMono, false, false},
+                        {"sbs.nut", StereoLayout::kSbs, false, true},   {"audio.mkv", StereoLayout::kSbs, true, true}};
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    const std::string path = test::scratch_dir() + "/probe_" + c.name;
+    WriterSettings ws = settings_for(path, {96, 64});
+    ws.layout = c.layout;
+    if (c.audio) {
+      ws.audio_encode_sample_rate = 48000;
+      ws.audio_encode_channels = 2;
+    }
+    write_clip(ws);
+    std::vector<Image420> frames[2];
+    std::vector<int64_t> pts[2];
+    VideoStreamInfo info[2];
+    bool probed[2] = {false, false};
+    const VideoReader::StreamProbe policy[2] = {VideoReader::StreamProbe::kWhenNeeded,
+                                                VideoReader::StreamProbe::kAlways};
+    for (int i = 0; i < 2; ++i) {
+      Status st = read_all(path, &frames[i], &pts[i], &info[i], policy[i], &probed[i]);
+      ASSERT_TRUE(st.is_ok()) << st.message();
+    }
+    EXPECT_EQ(probed[0], c.expect_probe);
+    EXPECT_TRUE(probed[1]);
+    EXPECT_EQ(info[0].size, info[1].size);
+    EXPECT_EQ(info[0].frame_rate, info[1].frame_rate);
+    EXPECT_EQ(info[0].time_base, info[1].time_base);
+    EXPECT_EQ(info[0].frame_count, info[1].frame_count);
+    EXPECT_EQ(info[0].signalled_layout, info[1].signalled_layout);
+    EXPECT_EQ(info[0].has_audio, c.audio);
+    EXPECT_EQ(info[1].has_audio, c.audio);
+    EXPECT_EQ(info[0].is_image, info[1].is_image);
+    EXPECT_TRUE(info[0].native_420);  // read from the first packet when not probed
+    EXPECT_TRUE(info[1].native_420);
+    EXPECT_EQ(pts[0], pts[1]);
+    ASSERT_EQ(frames[0].size(), static_cast<size_t>(kFrames));
+    ASSERT_EQ(frames[1].size(), static_cast<size_t>(kFrames));
+    for (int f = 0; f < kFrames; ++f) EXPECT_TRUE(frames[0][f].same_pixels(frames[1][f])) << "frame " << f;
+  }
+}
 
 struct StereoCase {
   const char* ext;
