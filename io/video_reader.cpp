@@ -41,8 +41,8 @@ bool is_image_demuxer(const char* name) {
 // configuration (extradata), the frame rate and the duration; what they
 // lack is the pixel format, which the codec's parser reads from the first
 // packet (first_video_packet). Anything less (a variable or unknown frame
-// rate, no extradata) is probed, as is a file with audio (below) and every
-// other format.
+// rate, no extradata) is probed, as is a file with audio or with another
+// video stream (below), and every other format.
 bool header_describes_streams(const AVFormatContext* fc, int video_index) {
   const std::string_view name = fc->iformat->name;
   if (name != "matroska,webm" && name != "mov,mp4,m4a,3gp,3g2,mj2") return false;
@@ -59,8 +59,13 @@ bool header_describes_streams(const AVFormatContext* fc, int video_index) {
   // stream copy of AAC from Matroska loses its last packet in MP4 (the
   // muxer has no duration for it) and the copy's track duration in
   // Matroska is one frame short.
-  for (unsigned i = 0; i < fc->nb_streams; ++i)
-    if (fc->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_AUDIO) return false;
+  // One video stream (a cover picture counts): av_find_best_stream ranks
+  // several by the frames the probe decoded, so without it the choice
+  // could differ.
+  for (unsigned i = 0; i < fc->nb_streams; ++i) {
+    const AVMediaType type = fc->streams[i]->codecpar->codec_type;
+    if (type == AVMEDIA_TYPE_AUDIO || (type == AVMEDIA_TYPE_VIDEO && static_cast<int>(i) != video_index)) return false;
+  }
   return true;
 }
 

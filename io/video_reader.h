@@ -29,9 +29,9 @@ class VideoReader {
 
   // Whether open() runs libavformat's stream probe (avformat_find_stream_info,
   // which decodes the first frames). kWhenNeeded skips it for a Matroska or
-  // MP4/MOV file without audio whose header describes its video (the size,
-  // the codec's configuration, a constant frame rate); the info() and the
-  // frames are the same either way.
+  // MP4/MOV file with one video stream and no audio whose header describes
+  // the video (the size, the codec's configuration, a constant frame rate);
+  // the info() and the frames are the same either way.
   enum class StreamProbe { kWhenNeeded, kAlways };
 
   // Opens `path` and its best video stream; `decode_threads` >= 1.

@@ -193,28 +193,35 @@ INSTANTIATE_TEST_SUITE_P(Containers, EncodedRoundTrip, ::testing::Values("mkv", 
 // stream probe (its decoder would decode the first frames once more): the
 // info the reader gives, the pixel format the parser reads from the first
 // packet (native_420) included, and every frame and timestamp are those of
-// a probed open. A format without such a header (NUT), and a file with
-// audio, are still probed.
+// a probed open. A format without such a header (NUT), a file with audio
+// and one with a second video stream are still probed.
 TEST(VideoIo, HeaderDescribedStreamsAreNotProbedAndReadTheSame) {
   struct Case {
     const char* name;
     StereoLayout layout;
     bool audio;
     bool expect_probe;
+    bool two_videos = false;  // the clip's video twice (ffmpeg -map 0 -map 0)
   };
-  const Case cases[] = {{"sbs.mkv", StereoLayout::kSbs, false, false}, {"mono.mkv", StereoLayout::kMono, false, false},
-                        {"tab.mp4", StereoLayout::kTab, false, false},  {"mono.mov", StereoLayout::kMono, false, false},
-                        {"sbs.nut", StereoLayout::kSbs, false, true},   {"audio.mkv", StereoLayout::kSbs, true, true}};
+  const Case cases[] = {{"sbs.mkv", StereoLayout::kSbs, false, false},  {"mono.mkv", StereoLayout::kMono, false, false},
+                        {"tab.mp4", StereoLayout::kTab, false, false},   {"mono.mov", StereoLayout::kMono, false, false},
+                        {"sbs.nut", StereoLayout::kSbs, false, true},    {"audio.mkv", StereoLayout::kSbs, true, true},
+                        {"twice.mkv", StereoLayout::kSbs, false, true, true}};
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
     const std::string path = test::scratch_dir() + "/probe_" + c.name;
-    WriterSettings ws = settings_for(path, {96, 64});
+    WriterSettings ws = settings_for(c.two_videos ? path + ".one.mkv" : path, {96, 64});
     ws.layout = c.layout;
     if (c.audio) {
       ws.audio_encode_sample_rate = 48000;
       ws.audio_encode_channels = 2;
     }
     write_clip(ws);
+    if (c.two_videos) {
+      const test::CommandResult r =
+          test::run("ffmpeg -v error -y -i " + ws.path + " -map 0 -map 0 -c copy " + path);
+      ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+    }
     std::vector<Image420> frames[2];
     std::vector<int64_t> pts[2];
     VideoStreamInfo info[2];
