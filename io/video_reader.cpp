@@ -33,16 +33,16 @@ bool is_image_demuxer(const char* name) {
 }
 
 // Whether the container's header already says what avformat_find_stream_info
-// would find for the streams we use, so that the probe can be skipped (as
-// mpv does for these two formats). The probe decodes the first frames on
-// one thread, in a decoder of its own, before anything else can start
-// (0.15 s at 1080p sbs, with the other core idle), and the decoder decodes
-// them again. Matroska and MP4/MOV headers give the size, the codec's
+// would find for the video, so that the probe can be skipped (as mpv does
+// for these two formats). The probe decodes the first frames on one
+// thread, in a decoder of its own, before anything else can start (0.15 s
+// at 1080p sbs, with the other core idle), and the decoder decodes them
+// again. Matroska and MP4/MOV headers give the size, the codec's
 // configuration (extradata), the frame rate and the duration; what they
 // lack is the pixel format, which the codec's parser reads from the first
 // packet (first_video_packet). Anything less (a variable or unknown frame
-// rate, no extradata) is probed, as is a file with audio or with another
-// video stream (below), and every other format.
+// rate, no extradata) is probed, as is a file with another video stream
+// (below), and every other format. Audio: probe_audio_alone.
 bool header_describes_streams(const AVFormatContext* fc, int video_index) {
   const std::string_view name = fc->iformat->name;
   if (name != "matroska,webm" && name != "mov,mp4,m4a,3gp,3g2,mj2") return false;
@@ -54,19 +54,89 @@ bool header_describes_streams(const AVFormatContext* fc, int video_index) {
   const bool constant_rate = v->avg_frame_rate.num > 0 && v->avg_frame_rate.den > 0 &&
                              av_cmp_q(v->avg_frame_rate, v->r_frame_rate) == 0;
   if (vp->width <= 0 || vp->height <= 0 || vp->extradata_size <= 0 || !constant_rate) return false;
-  // Audio is always probed: the probe's decoder sets the codec's frame size,
-  // from which libavformat gives each packet its duration. Without it a
-  // stream copy of AAC from Matroska loses its last packet in MP4 (the
-  // muxer has no duration for it) and the copy's track duration in
-  // Matroska is one frame short.
   // One video stream (a cover picture counts): av_find_best_stream ranks
   // several by the frames the probe decoded, so without it the choice
   // could differ.
-  for (unsigned i = 0; i < fc->nb_streams; ++i) {
-    const AVMediaType type = fc->streams[i]->codecpar->codec_type;
-    if (type == AVMEDIA_TYPE_AUDIO || (type == AVMEDIA_TYPE_VIDEO && static_cast<int>(i) != video_index)) return false;
-  }
+  for (unsigned i = 0; i < fc->nb_streams; ++i)
+    if (fc->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_VIDEO && static_cast<int>(i) != video_index) return false;
   return true;
+}
+
+// The audio stream's parameters as the probe would set them, without
+// decoding any video: the probe's decoder (one thread) decodes the stream's
+// first audio frame (a codec whose decoder can tell its channels only from
+// the stream, AV_CODEC_CAP_CHANNEL_CONF) and gives its frame size, sample
+// format, profile, channel layout and bit rate to the stream. The frame size
+// is what libavformat gives each packet its duration from; without it a
+// stream copy of AAC from Matroska lost its last packet in MP4 and had its
+// track one frame short in Matroska. The packets come from a second
+// demuxer of the same file with every other stream discarded, so the
+// first one's packets are all still to be read. Only for a seekable file
+// with no stream but its video and this audio, and for audio codecs whose
+// copies were checked byte for byte against the probe's; false otherwise
+// (the caller probes).
+bool probe_audio_alone(const std::string& url, AVFormatContext* fc, int audio_index) {
+  if (fc->nb_streams != 2 || !fc->pb || !(fc->pb->seekable & AVIO_SEEKABLE_NORMAL)) return false;
+  AVCodecParameters* par = fc->streams[audio_index]->codecpar;
+  switch (par->codec_id) {
+    case AV_CODEC_ID_AAC:
+    case AV_CODEC_ID_AC3:
+    case AV_CODEC_ID_EAC3:
+    case AV_CODEC_ID_OPUS:
+    case AV_CODEC_ID_MP3:
+    case AV_CODEC_ID_FLAC:
+    case AV_CODEC_ID_VORBIS:
+    case AV_CODEC_ID_PCM_S16LE:
+      break;
+    default:
+      return false;
+  }
+  const AVCodec* codec = avcodec_find_decoder(par->codec_id);
+  if (!codec) return false;
+  AVFormatContext* other = nullptr;
+  if (avformat_open_input(&other, url.c_str(), fc->iformat, nullptr) < 0) return false;
+  AVCodecContext* dec = avcodec_alloc_context3(codec);
+  AVPacket* packet = av_packet_alloc();
+  AVFrame* frame = av_frame_alloc();
+  bool ok = other->nb_streams == fc->nb_streams && dec && packet && frame &&
+            other->streams[audio_index]->codecpar->codec_id == par->codec_id &&
+            avcodec_parameters_to_context(dec, other->streams[audio_index]->codecpar) >= 0;
+  if (ok) {
+    for (unsigned i = 0; i < other->nb_streams; ++i)
+      if (static_cast<int>(i) != audio_index) other->streams[i]->discard = AVDISCARD_ALL;
+    dec->thread_count = 1;
+    dec->pkt_timebase = other->streams[audio_index]->time_base;
+    ok = avcodec_open2(dec, codec, nullptr) >= 0;
+  }
+  // What the probe asks of an audio stream (has_codec_parameters in
+  // libavformat/demux.c): a sample format, rate and channels, and for MPEG
+  // audio a frame size.
+  auto complete = [&] {
+    const bool mpeg = dec->codec_id == AV_CODEC_ID_MP1 || dec->codec_id == AV_CODEC_ID_MP2 ||
+                      dec->codec_id == AV_CODEC_ID_MP3;
+    return dec->sample_fmt != AV_SAMPLE_FMT_NONE && dec->sample_rate > 0 && dec->ch_layout.nb_channels > 0 &&
+           (!mpeg || dec->frame_size > 0);
+  };
+  const bool decode_one = ok && (codec->capabilities & AV_CODEC_CAP_CHANNEL_CONF);
+  int frames = 0;
+  for (int packets = 0; ok && (!complete() || (decode_one && frames == 0)); ++packets) {
+    if (packets > 256 || av_read_frame(other, packet) < 0) {
+      ok = false;
+      break;
+    }
+    if (packet->stream_index == audio_index && avcodec_send_packet(dec, packet) >= 0)
+      while (avcodec_receive_frame(dec, frame) >= 0) ++frames;
+    av_packet_unref(packet);
+  }
+  if (ok) {
+    if (!dec->bits_per_coded_sample) dec->bits_per_coded_sample = av_get_bits_per_sample(dec->codec_id);
+    ok = avcodec_parameters_from_context(par, dec) >= 0;
+  }
+  av_frame_free(&frame);
+  av_packet_free(&packet);
+  avcodec_free_context(&dec);
+  avformat_close_input(&other);
+  return ok;
 }
 
 }  // namespace
@@ -297,6 +367,15 @@ Status VideoReader::open(const std::string& path, int decode_threads, StreamProb
   const AVCodec* codec = nullptr;
   ret = av_find_best_stream(m.fc, AVMEDIA_TYPE_VIDEO, -1, -1, &codec, 0);
   m.probed = probe == StreamProbe::kAlways || ret < 0 || !header_describes_streams(m.fc, ret);
+  if (!m.probed) {
+    // The audio's parameters without the probe, or the probe after all (also
+    // for an audio stream without a decoder: av_find_best_stream's error).
+    const int audio = av_find_best_stream(m.fc, AVMEDIA_TYPE_AUDIO, -1, -1, nullptr, 0);
+    if (audio >= 0) m.probed = !probe_audio_alone(url, m.fc, audio);
+    else
+      for (unsigned i = 0; i < m.fc->nb_streams; ++i)
+        m.probed = m.probed || m.fc->streams[i]->codecpar->codec_type == AVMEDIA_TYPE_AUDIO;
+  }
   if (m.probed) {
     ret = avformat_find_stream_info(m.fc, nullptr);
     if (ret < 0) {

@@ -29,9 +29,11 @@ class VideoReader {
 
   // Whether open() runs libavformat's stream probe (avformat_find_stream_info,
   // which decodes the first frames). kWhenNeeded skips it for a Matroska or
-  // MP4/MOV file with one video stream and no audio whose header describes
-  // the video (the size, the codec's configuration, a constant frame rate);
-  // the info() and the frames are the same either way.
+  // MP4/MOV file with one video stream whose header describes it (the size,
+  // the codec's configuration, a constant frame rate), and either no audio
+  // or one audio stream of a common codec in a seekable file, whose
+  // parameters then come from decoding its first frame alone; the info(),
+  // the frames and the audio packets are the same either way.
   enum class StreamProbe { kWhenNeeded, kAlways };
 
   // Opens `path` and its best video stream; `decode_threads` >= 1.

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -16,7 +17,9 @@
 #include "tests/test_support.h"
 
 extern "C" {
+#include <libavcodec/codec_par.h>
 #include <libavcodec/packet.h>
+#include <libavutil/channel_layout.h>
 #include <libavutil/log.h>
 }
 
@@ -189,12 +192,14 @@ TEST_P(EncodedRoundTrip, KeepsFramesRateAndPixels) {
 
 INSTANTIATE_TEST_SUITE_P(Containers, EncodedRoundTrip, ::testing::Values("mkv", "mp4", "mov", "nut"));
 
-// Matroska and MP4/MOV files without audio are opened without libavformat's
+// Matroska and MP4/MOV files are opened without libavformat's
 // stream probe (its decoder would decode the first frames once more): the
 // info the reader gives, the pixel format the parser reads from the first
 // packet (native_420) included, and every frame and timestamp are those of
-// a probed open. A format without such a header (NUT), a file with audio
-// and one with a second video stream are still probed.
+// a probed open. A format without such a header (NUT), a file with a
+// second video stream, and one whose audio stream has no packet (nothing
+// for probe_audio_alone to decode) are still probed. (Audio that plays:
+// AudioOfAnUnprobedFileIsTheProbedOne.)
 TEST(VideoIo, HeaderDescribedStreamsAreNotProbedAndReadTheSame) {
   struct Case {
     const char* name;
@@ -205,7 +210,7 @@ TEST(VideoIo, HeaderDescribedStreamsAreNotProbedAndReadTheSame) {
   };
   const Case cases[] = {{"sbs.mkv", StereoLayout::kSbs, false, false},  {"mono.mkv", StereoLayout::kMono, false, false},
                         {"tab.mp4", StereoLayout::kTab, false, false},   {"mono.mov", StereoLayout::kMono, false, false},
-                        {"sbs.nut", StereoLayout::kSbs, false, true},    {"audio.mkv", StereoLayout::kSbs, true, true},
+                        {"sbs.nut", StereoLayout::kSbs, false, true},    {"silent.mkv", StereoLayout::kSbs, true, true},
                         {"twice.mkv", StereoLayout::kSbs, false, true, true}};
   for (const Case& c : cases) {
     SCOPED_TRACE(c.name);
@@ -333,28 +338,32 @@ void write_tone(VideoWriter& w, int64_t from, int count, int channels) {
   ASSERT_TRUE(st.is_ok()) << st.message();
 }
 
+// kFrames pattern frames with a 48 kHz stereo tone of the same length (AAC).
+void write_tone_clip(const std::string& path) {
+  WriterSettings s = settings_for(path, {96, 64});
+  s.audio_encode_sample_rate = 48000;
+  s.audio_encode_channels = 2;
+  VideoWriter w;
+  ASSERT_TRUE(w.open(s).is_ok());
+  Image420 img;
+  img.allocate(96, 64);
+  int64_t samples = 0;
+  for (int f = 0; f < kFrames; ++f) {
+    fill_pattern(img, f);
+    ASSERT_TRUE(w.write_video(img, f).is_ok());
+    const int64_t until = (f + 1) * 48000LL * 1001 / 30000;
+    write_tone(w, samples, static_cast<int>(until - samples), 2);
+    samples = until;
+  }
+  Status st = w.close();
+  ASSERT_TRUE(st.is_ok()) << st.message();
+}
+
 TEST(VideoIo, AudioEncodeThenStreamCopy) {
   const std::string dir = test::scratch_dir();
   const std::string first = dir + "/tone.mkv", second = dir + "/copy.mp4";
-  {
-    WriterSettings s = settings_for(first, {96, 64});
-    s.audio_encode_sample_rate = 48000;
-    s.audio_encode_channels = 2;
-    VideoWriter w;
-    ASSERT_TRUE(w.open(s).is_ok());
-    Image420 img;
-    img.allocate(96, 64);
-    int64_t samples = 0;
-    for (int f = 0; f < kFrames; ++f) {
-      fill_pattern(img, f);
-      ASSERT_TRUE(w.write_video(img, f).is_ok());
-      const int64_t until = (f + 1) * 48000LL * 1001 / 30000;
-      write_tone(w, samples, static_cast<int>(until - samples), 2);
-      samples = until;
-    }
-    Status st = w.close();
-    ASSERT_TRUE(st.is_ok()) << st.message();
-  }
+  write_tone_clip(first);
+  if (HasFatalFailure()) return;
   EXPECT_TRUE(has_audio_stream(first));
 
   VideoReader r;
@@ -403,6 +412,70 @@ TEST(VideoIo, AudioEncodeThenStreamCopy) {
   ASSERT_TRUE(r2.open(second).is_ok());
   EXPECT_TRUE(r2.info().has_audio);
   EXPECT_EQ(r2.info().frame_count, kFrames);
+}
+
+// The audio of a file opened without the stream probe (its parameters from
+// probe_audio_alone) is copied as the probe's: the same codec parameters
+// (the frame size, from which every packet's duration comes, the sample
+// format, profile and layout the probe's decoder sets) and the same packets,
+// timestamps and durations, in Matroska and MP4.
+TEST(VideoIo, AudioOfAnUnprobedFileIsTheProbedOne) {
+  for (const char* ext : {"mkv", "mp4"}) {
+    SCOPED_TRACE(ext);
+    const std::string path = test::scratch_dir() + "/unprobed_audio." + ext;
+    write_tone_clip(path);
+    if (HasFatalFailure()) return;
+    struct Copied {
+      int64_t pts, dts, duration;
+      std::vector<uint8_t> data;
+      bool operator==(const Copied&) const = default;
+    };
+    std::vector<Copied> packets[2];
+    VideoReader readers[2];
+    const VideoReader::StreamProbe policy[2] = {VideoReader::StreamProbe::kWhenNeeded,
+                                                VideoReader::StreamProbe::kAlways};
+    AVPacket* pkt = av_packet_alloc();
+    for (int i = 0; i < 2; ++i) {
+      VideoReader& r = readers[i];
+      ASSERT_TRUE(r.open(path, 1, policy[i]).is_ok());
+      auto take = [&] {
+        while (r.next_audio_packet(pkt).is_ok())
+          packets[i].push_back({pkt->pts, pkt->dts, pkt->duration, std::vector<uint8_t>(pkt->data, pkt->data + pkt->size)});
+      };
+      Image420 img;
+      img.allocate(r.info().size.width, r.info().size.height);
+      int64_t pts = 0;
+      Status st;
+      for (int f = 0; f < 1000 && (st = r.read_video(img, &pts)).is_ok(); ++f) take();
+      ASSERT_TRUE(st.is_eof()) << st.message();
+      for (int k = 0; k < 100 && (st = r.drain_audio()).is_again(); ++k) take();
+      ASSERT_TRUE(st.is_ok()) << st.message();
+      take();
+    }
+    av_packet_free(&pkt);
+    EXPECT_FALSE(readers[0].probed_streams());
+    EXPECT_TRUE(readers[1].probed_streams());
+    const AVCodecParameters* a = readers[0].audio_parameters();
+    const AVCodecParameters* b = readers[1].audio_parameters();
+    ASSERT_NE(a, nullptr);
+    ASSERT_NE(b, nullptr);
+    EXPECT_EQ(a->codec_id, b->codec_id);
+    EXPECT_EQ(a->format, b->format);
+    EXPECT_EQ(a->frame_size, b->frame_size);
+    EXPECT_EQ(b->frame_size, 1024);  // AAC
+    EXPECT_EQ(a->profile, b->profile);
+    EXPECT_EQ(a->sample_rate, b->sample_rate);
+    EXPECT_EQ(a->bit_rate, b->bit_rate);
+    EXPECT_EQ(a->bits_per_coded_sample, b->bits_per_coded_sample);
+    EXPECT_EQ(av_channel_layout_compare(&a->ch_layout, &b->ch_layout), 0);
+    EXPECT_EQ(a->initial_padding, b->initial_padding);
+    ASSERT_EQ(a->extradata_size, b->extradata_size);
+    EXPECT_EQ(std::memcmp(a->extradata, b->extradata, a->extradata_size), 0);
+    EXPECT_EQ(readers[0].audio_time_base(), readers[1].audio_time_base());
+    EXPECT_GT(packets[1].size(), 10u);
+    EXPECT_GT(packets[1].back().duration, 0);
+    EXPECT_TRUE(packets[0] == packets[1]) << packets[0].size() << " packets against " << packets[1].size();
+  }
 }
 
 // More than 512 audio packets: drain_audio() stops at a full ring (kAgain)
