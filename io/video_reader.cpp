@@ -79,9 +79,10 @@ bool probe_audio_alone(const std::string& url, AVFormatContext* fc, int audio_in
   if (fc->nb_streams != 2 || !fc->pb || !(fc->pb->seekable & AVIO_SEEKABLE_NORMAL)) return false;
   AVCodecParameters* par = fc->streams[audio_index]->codecpar;
   switch (par->codec_id) {
+    // (Not AC-3 or E-AC-3: with the same parameters and packets, their
+    // copies into MOV lost the 'chan' box and into NUT got another frame
+    // code table, for a reason not found.)
     case AV_CODEC_ID_AAC:
-    case AV_CODEC_ID_AC3:
-    case AV_CODEC_ID_EAC3:
     case AV_CODEC_ID_OPUS:
     case AV_CODEC_ID_MP3:
     case AV_CODEC_ID_FLAC:
