@@ -3,6 +3,7 @@
 #include <cstdlib>
 #include <new>
 
+#include "platform/thread_name.h"
 #include "runtime/huge_pages.h"
 
 extern "C" {
@@ -79,6 +80,7 @@ void DecoderPicturePool::reserve(const AVCodecContext* dec, int count) {
   last_reserve_count_ = count;
   try {
     reserve_thread_ = std::thread(&DecoderPicturePool::reserve_main, this, bytes, count);
+    platform::name_thread(reserve_thread_, "sr-reserve");
   } catch (const std::system_error&) {
     // No thread: the decoder makes its pictures itself.
   }

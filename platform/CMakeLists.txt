@@ -1,4 +1,4 @@
-add_library(sr_platform STATIC process_stats.cpp alloc_counter_scope.cpp stop_signal.cpp fault_injection.cpp)
+add_library(sr_platform STATIC process_stats.cpp alloc_counter_scope.cpp stop_signal.cpp fault_injection.cpp thread_name.cpp)
 target_include_directories(sr_platform PUBLIC ${PROJECT_SOURCE_DIR})
 
 # The allocation-counting replacements of operator new and malloc: an object

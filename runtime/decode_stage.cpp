@@ -5,6 +5,7 @@
 #include <new>
 
 #include "platform/stop_signal.h"
+#include "platform/thread_name.h"
 
 extern "C" {
 #include <libavcodec/packet.h>
@@ -54,7 +55,10 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   reserve_decoder_pictures();
-  if (threaded) thread_ = std::thread(&DecodeStage::thread_main, this);
+  if (threaded) {
+    thread_ = std::thread(&DecodeStage::thread_main, this);
+    platform::name_thread(thread_, "sr-decode");
+  }
   return Status::ok();
 }
 
@@ -265,7 +269,10 @@ Status DecodeStage::resume() {
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   reserve_decoder_pictures();  // at the new size (the frame held is one of them)
-  if (threaded_) thread_ = std::thread(&DecodeStage::thread_main, this);
+  if (threaded_) {
+    thread_ = std::thread(&DecodeStage::thread_main, this);
+    platform::name_thread(thread_, "sr-decode");
+  }
   return Status::ok();
 }
 

@@ -499,7 +499,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   };
   const bool copy_beside = cl.threads >= 2 && !lend;
   SequenceWorker input_copier;
-  if (copy_beside) SR_RETURN_IF_ERROR(input_copier.start([&](int64_t) { copy_input(); }));
+  if (copy_beside) SR_RETURN_IF_ERROR(input_copier.start("sr-input-copy", [&](int64_t) { copy_input(); }));
   // A lending run: the decoded frame waiting for room in the retargeter.
   const DecodeStage::Frame* lent = nullptr;
   // The eyes of a decoded frame as pictures of the C interface: views.

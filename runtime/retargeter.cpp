@@ -10,6 +10,7 @@
 
 #include "platform/fault_injection.h"
 #include "platform/process_stats.h"
+#include "platform/thread_name.h"
 
 namespace sr {
 
@@ -122,7 +123,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // the bits are the same at any thread count.
   if (settings.threads == 2 && !render_worker_) {
     render_worker_ = std::make_unique<SequenceWorker>();
-    SR_RETURN_IF_ERROR(render_worker_->start([this](int64_t) {
+    SR_RETURN_IF_ERROR(render_worker_->start("sr-render", [this](int64_t) {
       render_job_.stats = RenderStats{};
       render_job_.status = renderers_[1].render(*render_job_.source, settings_.source_eye.display,
                                                 *render_job_.mesh, *render_job_.out, &render_job_.stats);
@@ -146,7 +147,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   solving_jobs_ = 0;
   if (settings.threads == 2 && warp && !analysis_worker_) {
     analysis_worker_ = std::make_unique<SequenceWorker>();
-    SR_RETURN_IF_ERROR(analysis_worker_->start([this](int64_t n) { analyse(jobs_[n % jobs_.size()]); }));
+    SR_RETURN_IF_ERROR(analysis_worker_->start("sr-analysis", [this](int64_t n) { analyse(jobs_[n % jobs_.size()]); }));
   } else if (settings.threads == 1 || !warp) {
     analysis_worker_.reset();
   }
@@ -155,7 +156,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
   // solve stopped that for 13% of the CPU, and the second core idled).
   if (settings.threads == 2 && warp && !solve_worker_) {
     solve_worker_ = std::make_unique<SequenceWorker>();
-    SR_RETURN_IF_ERROR(solve_worker_->start([this](int64_t n) { run_solve(solve_jobs_[n % solve_jobs_.size()]); }));
+    SR_RETURN_IF_ERROR(solve_worker_->start("sr-solve", [this](int64_t n) { run_solve(solve_jobs_[n % solve_jobs_.size()]); }));
   } else if (settings.threads == 1 || !warp) {
     solve_worker_.reset();
   }
@@ -190,6 +191,7 @@ Status Retargeter::open(const RetargetSettings& settings) {
           ring_failure = std::current_exception();
         }
       });
+      platform::name_thread(ring_thread, "sr-ring");
     } catch (const std::system_error&) {
       // No thread to be had (memory, limits): the pictures are made below,
       // on this thread, and a failure there is the caller's bad_alloc.

@@ -3,6 +3,7 @@
 #include <system_error>
 
 #include "platform/alloc_counter.h"
+#include "platform/thread_name.h"
 
 namespace sr {
 
@@ -16,13 +17,14 @@ SequenceWorker::~SequenceWorker() {
   thread_.join();
 }
 
-Status SequenceWorker::start(std::function<void(int64_t)> work) {
-  if (thread_.joinable()) return internal_error("the worker is already started");
+Status SequenceWorker::start(const char* name, std::function<void(int64_t)> work) {
+  if (thread_.joinable()) return internal_error(std::string("the ") + name + " thread is already started");
   work_ = std::move(work);
   try {
     thread_ = std::thread([this] { run(); });
+    platform::name_thread(thread_, name);
   } catch (const std::system_error& e) {
-    return Status(StatusCode::kNoMemory, std::string("cannot start the analysis thread: ") + e.what());
+    return Status(StatusCode::kNoMemory, std::string("cannot start the ") + name + " thread: " + e.what());
   }
   return Status::ok();
 }

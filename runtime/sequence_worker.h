@@ -28,8 +28,9 @@ class SequenceWorker {
   SequenceWorker(const SequenceWorker&) = delete;
   SequenceWorker& operator=(const SequenceWorker&) = delete;
 
-  // Starts the thread; `work(n)` runs item n (0, 1, 2, ... in order).
-  Status start(std::function<void(int64_t)> work);
+  // Starts the thread, named `name` (a string literal: platform/thread_name.h);
+  // `work(n)` runs item n (0, 1, 2, ... in order).
+  Status start(const char* name, std::function<void(int64_t)> work);
   // One more item: item posted() - 1.
   void post();
   int64_t posted() const { return posted_; }  // the caller's thread only

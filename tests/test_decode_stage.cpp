@@ -276,6 +276,28 @@ TEST(DecodeStage, DecoderPicturesMadeAheadAreTheOnesItUses) {
   closing.close();  // joins the reserve thread and frees its pictures
 }
 
+// The stage's thread and the picture reserve's carry names while they run.
+TEST(DecodeStage, ItsThreadsAreNamed) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = test::make_sample(dir, "--size 320x180 --frames 10 --fps 30 --layout sbs");
+  auto count = [](const std::string& name) {
+    const std::vector<std::string> names = test::thread_names();
+    return std::count(names.begin(), names.end(), name);
+  };
+  VideoReader reader;
+  ASSERT_TRUE(reader.open(clip).is_ok());
+  reader.reserve_pictures(1000);  // ~170 MB at 320x360: still making them below
+  EXPECT_EQ(count("sr-reserve"), 1);
+  reader.close();
+  EXPECT_EQ(count("sr-reserve"), 0);
+  ASSERT_TRUE(reader.open(clip).is_ok());
+  DecodeStage stage;
+  ASSERT_TRUE(stage.open(&reader, 1, true, 2).is_ok());
+  EXPECT_EQ(count("sr-decode"), 1);
+  stage.stop();
+  EXPECT_EQ(count("sr-decode"), 0);
+}
+
 // A consumer that takes nothing: the decoder fills the ring and waits (it
 // cannot run ahead), and stop() still ends it at once.
 TEST(DecodeStage, FullRingHoldsTheDecoderAndStopEndsIt) {

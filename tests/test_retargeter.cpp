@@ -2,10 +2,12 @@
 // the latency it states; scenes are solved on their own.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <functional>
 #include <map>
 
 #include "runtime/retargeter.h"
+#include "tests/test_support.h"
 #include "tools/sample/sample_generator.h"
 
 namespace sr {
@@ -189,6 +191,31 @@ TEST(Retargeter, SolveThreadGivesTheFramesStatsAndBitsOfOneThread) {
   ASSERT_EQ(alone.hashes.size(), 18u);
   ASSERT_EQ(cut_on_window_end.size(), 72u);
   EXPECT_EQ(alone.hashes, std::vector<uint64_t>(cut_on_window_end.begin() + 18, cut_on_window_end.begin() + 36));
+}
+
+// The threads a two-thread Retargeter starts carry names (top -H, perf and
+// gdb tell them apart in a player's process), and end with it; one thread
+// starts none.
+TEST(Retargeter, WorkerThreadsAreNamedAndEndWithIt) {
+  auto count = [](const std::vector<std::string>& names, const std::string& name) {
+    return std::count(names.begin(), names.end(), name);
+  };
+  const std::vector<std::string> before = test::thread_names();
+  for (const char* name : {"sr-analysis", "sr-solve", "sr-render", "sr-ring"}) ASSERT_EQ(count(before, name), 0) << name;
+  {
+    Retargeter two;
+    ASSERT_TRUE(two.open(small_settings(Method::kFloating, 30, 8, 2)).is_ok());
+    const std::vector<std::string> names = test::thread_names();
+    EXPECT_EQ(count(names, "sr-analysis"), 1);
+    EXPECT_EQ(count(names, "sr-solve"), 1);
+    EXPECT_EQ(count(names, "sr-render"), 1);
+    EXPECT_EQ(count(names, "sr-ring"), 0);  // open()'s, joined before it returns
+    EXPECT_EQ(names.size(), before.size() + 3);
+  }
+  EXPECT_EQ(test::thread_names(), before);
+  Retargeter one;
+  ASSERT_TRUE(one.open(small_settings(Method::kFloating, 30, 8, 1)).is_ok());
+  EXPECT_EQ(test::thread_names(), before);
 }
 
 // The solve thread's short run for the thread sanitizer (tools/test-tsan.sh):

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -104,4 +105,18 @@ double probe_audio_seconds(const std::string& path) {
   return std::stod(r.stdout_text.substr(0, comma)) + std::stod(r.stdout_text.substr(comma + 1));
 }
 
+}  // namespace sr::test
+
+namespace sr::test {
+std::vector<std::string> thread_names() {
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+    std::string name = read_file(task.path().string() + "/comm");  // "" if the thread ended meanwhile
+    while (!name.empty() && name.back() == '\n') name.pop_back();
+    names.push_back(name);
+  }
+  std::sort(names.begin(), names.end());
+  return names;
+}
 }  // namespace sr::test

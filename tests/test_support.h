@@ -3,6 +3,7 @@
 // project's programs, and probing files with ffprobe.
 #include <random>
 #include <string>
+#include <vector>
 
 #include "runtime/image.h"
 
@@ -49,4 +50,9 @@ std::string make_sample(const std::string& dir, const std::string& args, const s
 // (-1 when it cannot read it).
 int64_t probe_video_frames(const std::string& path);
 double probe_audio_seconds(const std::string& path);
+}  // namespace sr::test
+
+namespace sr::test {
+// The names of this process's threads (/proc/self/task/*/comm), sorted.
+std::vector<std::string> thread_names();
 }  // namespace sr::test
