@@ -2,7 +2,6 @@
 // the latency it states; scenes are solved on their own.
 #include <gtest/gtest.h>
 
-#include <algorithm>
 #include <functional>
 #include <map>
 
@@ -197,25 +196,25 @@ TEST(Retargeter, SolveThreadGivesTheFramesStatsAndBitsOfOneThread) {
 // gdb tell them apart in a player's process), and end with it; one thread
 // starts none.
 TEST(Retargeter, WorkerThreadsAreNamedAndEndWithIt) {
-  auto count = [](const std::vector<std::string>& names, const std::string& name) {
-    return std::count(names.begin(), names.end(), name);
+  // Only the library's threads: a sanitizer's runtime may start threads of
+  // its own at any time.
+  auto ours = [] {
+    std::vector<std::string> names;
+    for (const std::string& name : test::thread_names())
+      if (name.rfind("sr-", 0) == 0) names.push_back(name);
+    return names;
   };
-  const std::vector<std::string> before = test::thread_names();
-  for (const char* name : {"sr-analysis", "sr-solve", "sr-render", "sr-ring"}) ASSERT_EQ(count(before, name), 0) << name;
+  ASSERT_EQ(ours(), std::vector<std::string>{});
   {
     Retargeter two;
     ASSERT_TRUE(two.open(small_settings(Method::kFloating, 30, 8, 2)).is_ok());
-    const std::vector<std::string> names = test::thread_names();
-    EXPECT_EQ(count(names, "sr-analysis"), 1);
-    EXPECT_EQ(count(names, "sr-solve"), 1);
-    EXPECT_EQ(count(names, "sr-render"), 1);
-    EXPECT_EQ(count(names, "sr-ring"), 0);  // open()'s, joined before it returns
-    EXPECT_EQ(names.size(), before.size() + 3);
+    // Sorted; no sr-ring: open()'s, joined before it returns.
+    EXPECT_EQ(ours(), (std::vector<std::string>{"sr-analysis", "sr-render", "sr-solve"}));
   }
-  EXPECT_EQ(test::thread_names(), before);
+  EXPECT_EQ(ours(), std::vector<std::string>{});
   Retargeter one;
   ASSERT_TRUE(one.open(small_settings(Method::kFloating, 30, 8, 1)).is_ok());
-  EXPECT_EQ(test::thread_names(), before);
+  EXPECT_EQ(ours(), std::vector<std::string>{});
 }
 
 // The solve thread's short run for the thread sanitizer (tools/test-tsan.sh):
