@@ -20,14 +20,4 @@ void name_thread(std::thread& thread, const char* name) {
 #endif
 }
 
-std::string this_thread_name() {
-#if defined(__linux__)
-  char name[16] = {};
-  if (pthread_getname_np(pthread_self(), name, sizeof name) != 0) return {};
-  return name;
-#else
-  return {};
-#endif
-}
-
 }  // namespace sr::platform

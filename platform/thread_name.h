@@ -2,7 +2,6 @@
 // Names for the threads the library starts ("sr-decode", "sr-analysis", ...),
 // so that top -H, perf, gdb and /proc/PID/task/*/comm tell them apart in a
 // player's process instead of showing each as the program's name.
-#include <string>
 #include <thread>
 
 namespace sr::platform {
@@ -12,7 +11,5 @@ namespace sr::platform {
 // most 15 characters are kept (the kernel's limit for a thread's comm). Does
 // nothing where the OS has no such name.
 void name_thread(std::thread& thread, const char* name);
-// The calling thread's name ("" where the OS has none).
-std::string this_thread_name();
 
 }  // namespace sr::platform

@@ -28,8 +28,8 @@ class SequenceWorker {
   SequenceWorker(const SequenceWorker&) = delete;
   SequenceWorker& operator=(const SequenceWorker&) = delete;
 
-  // Starts the thread, named `name` (a string literal: platform/thread_name.h);
-  // `work(n)` runs item n (0, 1, 2, ... in order).
+  // Starts the thread, named `name` (platform/thread_name.h); `work(n)` runs
+  // item n (0, 1, 2, ... in order).
   Status start(const char* name, std::function<void(int64_t)> work);
   // One more item: item posted() - 1.
   void post();
