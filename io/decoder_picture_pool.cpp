@@ -79,8 +79,7 @@ void DecoderPicturePool::reserve(const AVCodecContext* dec, int count) {
   ++reserves_started_;
   last_reserve_count_ = count;
   try {
-    reserve_thread_ = std::thread(&DecoderPicturePool::reserve_main, this, bytes, count);
-    platform::name_thread(reserve_thread_, "sr-reserve");
+    reserve_thread_ = platform::start_named_thread("sr-reserve", &DecoderPicturePool::reserve_main, this, bytes, count);
   } catch (const std::system_error&) {
     // No thread: the decoder makes its pictures itself.
   }

@@ -55,10 +55,7 @@ Status DecodeStage::open(VideoReader* readers, int count, bool threaded, int dep
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   reserve_decoder_pictures();
-  if (threaded) {
-    thread_ = std::thread(&DecodeStage::thread_main, this);
-    platform::name_thread(thread_, "sr-decode");
-  }
+  if (threaded) thread_ = platform::start_named_thread("sr-decode", &DecodeStage::thread_main, this);
   return Status::ok();
 }
 
@@ -269,10 +266,7 @@ Status DecodeStage::resume() {
   done_ = audio_done_ = stopping_ = false;
   end_status_ = Status::ok();
   reserve_decoder_pictures();  // at the new size (the frame held is one of them)
-  if (threaded_) {
-    thread_ = std::thread(&DecodeStage::thread_main, this);
-    platform::name_thread(thread_, "sr-decode");
-  }
+  if (threaded_) thread_ = platform::start_named_thread("sr-decode", &DecodeStage::thread_main, this);
   return Status::ok();
 }
 

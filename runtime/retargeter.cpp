@@ -184,14 +184,13 @@ Status Retargeter::open(const RetargetSettings& settings) {
   std::thread ring_thread;
   if (settings.threads == 2) {
     try {
-      ring_thread = std::thread([&] {
+      ring_thread = platform::start_named_thread("sr-ring", [&] {
         try {
           allocate_ring_pictures();
         } catch (...) {
           ring_failure = std::current_exception();
         }
       });
-      platform::name_thread(ring_thread, "sr-ring");
     } catch (const std::system_error&) {
       // No thread to be had (memory, limits): the pictures are made below,
       // on this thread, and a failure there is the caller's bad_alloc.

@@ -21,8 +21,7 @@ Status SequenceWorker::start(const char* name, std::function<void(int64_t)> work
   if (thread_.joinable()) return internal_error(std::string("the ") + name + " thread is already started");
   work_ = std::move(work);
   try {
-    thread_ = std::thread([this] { run(); });
-    platform::name_thread(thread_, name);
+    thread_ = platform::start_named_thread(name, [this] { run(); });
   } catch (const std::system_error& e) {
     return Status(StatusCode::kNoMemory, std::string("cannot start the ") + name + " thread: " + e.what());
   }
