@@ -199,8 +199,22 @@ int WarpSolver::cg(double tol, double stop_px, int budget, double* residual, boo
   precondition(r, z, &rz);
   for (int i = 0; i < n; ++i) p[i] = z[i];
   int it = 0;
+  // The error estimate's moves are those of the emitted frames' unknowns
+  // (their x, then their y: two ranges of u). Why: only those frames are
+  // shown from this window; the later ones are provisional, solved again by
+  // the next windows before they are shown, and their error (largest at the
+  // window's end, where the new frames start far off) held every window to
+  // the accuracy of frames nobody sees. Over the 22 runs of docs/SOLVER.md
+  // ("The stop measures the emitted frames"): 7.5% fewer iterations, the
+  // emitted frames' error at most 0.027 px.
+  const int x_begin = x_index(0, 0, 0), x_len = emitted_ * eyes_ * nv_;
+  const int y_begin = y_index(0, 0), y_len = emitted_ * nv_;
   double* snap = u_snap_.data();
-  if (stop_px > 0) std::copy(u, u + n, snap);
+  auto take_snapshot = [&] {
+    std::copy(u + x_begin, u + x_begin + x_len, snap + x_begin);
+    std::copy(u + y_begin, u + y_begin + y_len, snap + y_begin);
+  };
+  if (stop_px > 0) take_snapshot();
   double snap_res = res;
   int snap_it = 0;
   while (it < budget) {
@@ -222,13 +236,14 @@ int WarpSolver::cg(double tol, double stop_px, int budget, double* residual, boo
       break;
     }
     if (stop_px > 0 && it - snap_it == kErrorStride) {
-      const double moved = max_abs_diff(u, snap, n);
+      const double moved = std::max(max_abs_diff(u + x_begin, snap + x_begin, x_len),
+                                    max_abs_diff(u + y_begin, snap + y_begin, y_len));
       const double ratio = res / snap_res;
       if (ratio < 1 && res <= kErrorStopMaxResidual * tol && moved * ratio / (1 - ratio) <= stop_px) {
         *converged = true;
         break;
       }
-      std::copy(u, u + n, snap);
+      take_snapshot();
       snap_res = res;
       snap_it = it;
     }

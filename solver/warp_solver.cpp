@@ -1111,7 +1111,9 @@ Status WarpSolver::solve(const GridSignificance* const* sig, int frames, WindowR
     bool ref_converged = false;
     cg(kCheckTolerance, 0, kCheckBudget, &ref_res, &ref_nan, &ref_converged);
     double err = 0;
-    for (int f = 0; f < frames_; ++f)
+    // Over the emitted frames, what this window shows (the stop estimates
+    // the same error; the later frames are solved again before they are shown).
+    for (int f = 0; f < emitted_; ++f)
       for (int e = 0; e < eyes_; ++e)
         for (int v = 0; v < nv_; ++v) {
           const double dx = u_[x_index(f, e, v)] - u_prev_[x_index(f, e, v)];

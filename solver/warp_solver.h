@@ -45,7 +45,10 @@ struct WarpSolverSettings {
   // decay): the error left is about m g / (1 - g) (CG's error is the sum of
   // the steps still to come, decaying geometrically), in output pixels; below
   // stop_error_px, with the residual within 64x of the floor, the window
-  // stops. Why both: a relative residual does not say pixels. At the old
+  // stops. m is over the vertices of the frames solve() emits (since session
+  // 17; before, the whole window): the later ones are solved again before
+  // they are shown (docs/SOLVER.md, "The stop measures the emitted frames").
+  // Why both: a relative residual does not say pixels. At the old
   // single rule (2.5e-5) the error left ranged from 0.0004 px (a real office
   // clip) to 0.059 px (a fast synthetic pan, over the 0.05 bound), so most
   // windows ran too long and a few stopped too early. With the two tests,
@@ -107,7 +110,7 @@ struct WindowReport {
   // (Section III-C's promise): that side's Eq. 6 weights were raised (x30 per
   // round, then a clamp to the edge). Included in coverage_repairs.
   int content_clamps = 0;
-  double error_px = 0;              // with check: max vertex distance to the converged solution
+  double error_px = 0;              // with check: max vertex distance to the converged solution, emitted frames
   double solve_ms = 0;
 };
 

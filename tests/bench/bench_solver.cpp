@@ -54,7 +54,7 @@ void BM_SolveWindow(benchmark::State& state) {
   solver.begin_scene();
   // Steady state: the first window of the scene is always cold; skip it.
   WindowReport rep;
-  solver.solve(fx.ptr.data(), 30, &rep);
+  solver.solve(fx.ptr.data(), 30, &rep, 8);
   solver.advance(8);
   int start = 8;
   double iterations = 0, ms = 0;
@@ -63,12 +63,12 @@ void BM_SolveWindow(benchmark::State& state) {
     if (start + 30 > frames) {
       state.PauseTiming();
       solver.begin_scene();
-      solver.solve(fx.ptr.data(), 30, &rep);
+      solver.solve(fx.ptr.data(), 30, &rep, 8);
       solver.advance(8);
       start = 8;
       state.ResumeTiming();
     }
-    solver.solve(fx.ptr.data() + static_cast<std::size_t>(start) * 2, 30, &rep);
+    solver.solve(fx.ptr.data() + static_cast<std::size_t>(start) * 2, 30, &rep, 8);
     solver.advance(8);
     start += 8;
     iterations += rep.iterations;
@@ -112,7 +112,7 @@ void BM_SolveWindowCheck(benchmark::State& state) {
     solver.begin_scene();
     for (int start = 0; start + 30 <= frames; start += 8) {
       WindowReport rep;
-      solver.solve(fx.ptr.data() + static_cast<std::size_t>(start) * 2, 30, &rep);
+      solver.solve(fx.ptr.data() + static_cast<std::size_t>(start) * 2, 30, &rep, 8);
       solver.advance(8);
       err = std::max(err, rep.error_px);
       iterations += rep.iterations;
@@ -142,7 +142,7 @@ void BM_Operator(benchmark::State& state) {
   WarpSolver solver;
   solver.open(s);
   WindowReport rep;
-  solver.solve(fx.ptr.data(), 30, &rep);
+  solver.solve(fx.ptr.data(), 30, &rep, 8);
   const int n = solver.vector_length();
   std::vector<double> u(solver.solution(), solver.solution() + n), out(n);
   Eigen::SparseMatrix<double> a;
