@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cstring>
 #include <exception>
+#include <memory>
 #include <new>
 #include <string>
 
@@ -175,7 +176,11 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
   *out = nullptr;
   sr::RetargetSettings rs;
   if (const int code = retarget_settings_from(settings, &rs); code != SR_OK) return code;
-  sr_context* ctx = new (std::nothrow) sr_context;
+  // Owned here until the open succeeds: Retargeter::open may also throw
+  // (std::bad_alloc from a stage's arrays), which guarded() turns into
+  // SR_ENOMEM, and the context must not leak on that path either (the
+  // allocation-failure fuzzer found that leak).
+  std::unique_ptr<sr_context> ctx(new (std::nothrow) sr_context);
   if (!ctx) {
     g_open_error = "out of memory";
     return SR_ENOMEM;
@@ -183,11 +188,10 @@ static int open_unguarded(const sr_settings* settings, sr_context** out) {
   const sr::Status s = ctx->retargeter.open(rs);
   if (!s.is_ok()) {
     g_open_error = s.message();
-    delete ctx;
     return to_code(s);
   }
   ctx->warp = sr::is_warp_method(rs.method);
-  *out = ctx;
+  *out = ctx.release();
   return SR_OK;
 }
 

@@ -1,6 +1,7 @@
 // The C interface (runtime/stereoretarget.h) as a C caller sees it: codes,
 // messages, and no exception or crash crossing it, whatever it is given.
 #include <gtest/gtest.h>
+#include <malloc.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -113,10 +114,21 @@ TEST(CApi, AWrongPictureSizeIsRefusedWithAMessage) {
   sr_close(&ctx);
 }
 
+// Bytes the C heap holds: its arenas' chunks in use and its mmap'd ones
+// (the stages' large arrays are posix_memalign'd, so mostly the latter).
+std::size_t heap_bytes_in_use() {
+  const struct mallinfo2 mi = mallinfo2();
+  return mi.uordblks + mi.hblkhd;
+}
+
 // Memory running out inside sr_open (here: an address-space limit far below
 // what the pools of 8K eyes need) is SR_ENOMEM with a message, not an
-// exception through C frames (which terminates the caller). In a child
-// process, so the limit does not touch the test runner.
+// exception through C frames (which terminates the caller), and what open
+// had made is freed: the heap holds less than 1 MiB more after the failed
+// open than before it. (Before, a std::bad_alloc thrown inside the
+// retargeter's open leaked the context and every stage array made so far,
+// 11 MB in the allocation-failure fuzzer's case.) In a child process, so
+// the limit does not touch the test runner.
 TEST(CApi, OutOfMemoryInOpenIsENOMEM) {
 #if SR_SANITIZED
   GTEST_SKIP() << "an address-space limit breaks the sanitizer's shadow memory";
@@ -133,13 +145,15 @@ TEST(CApi, OutOfMemoryInOpenIsENOMEM) {
       sr_settings s = settings_for(7680, 4320, "floating");
       s.threads = threads;
       sr_context* ctx = nullptr;
+      const std::size_t before = heap_bytes_in_use();
       const int rc = sr_open(&s, &ctx);
+      if (heap_bytes_in_use() > before + (std::size_t{1} << 20)) _exit(20);
       _exit(rc == SR_ENOMEM && std::strcmp(sr_open_error(), "out of memory") == 0 && ctx == nullptr ? 0 : 10 - rc);
     }
     int status = 0;
     ASSERT_EQ(waitpid(child, &status, 0), child);
     ASSERT_TRUE(WIFEXITED(status)) << "threads " << threads << ": the child died of signal " << WTERMSIG(status);
-    EXPECT_EQ(WEXITSTATUS(status), 0) << "threads " << threads;
+    EXPECT_EQ(WEXITSTATUS(status), 0) << "threads " << threads << (WEXITSTATUS(status) == 20 ? ": open leaked" : "");
   }
 }
 
