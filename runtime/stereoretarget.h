@@ -132,7 +132,8 @@ typedef struct sr_stats {
   int64_t windows, fallback_windows;
   int64_t degenerate_windows, nonconverged_windows, nan_windows, fold_windows, coverage_windows; /* by reason */
   int64_t iterations_total, iterations_max;
-  double residual_max, error_px_max;  /* error_px_max with solver_check only */
+  double residual_max, error_px_max;  /* error_px_max with solver_check only: largest distance of an emitted
+                                         vertex from its window solved to convergence, output px */
   int64_t fold_repairs, coverage_repairs, fold_spreads;
   double fold_spread_px_max;          /* largest shown vertex move of a fold spread, output px */
   int64_t regions_total;              /* analysis regions summed over frames */
