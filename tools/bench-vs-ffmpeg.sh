@@ -10,7 +10,9 @@
 # and steady state: the steady rate is (N2 - N) / (t2 - t), the startup
 # t - N / rate. The steady rate is a player's: a film plays for an hour, and
 # a short clip weighs the start-up (process, libav, the frame pools) heavily.
-# By default both run as the issue gives them: --method floating, and each
+# After each figure a "targets:" line says whether issue 6's targets (60 fps,
+# half of ffmpeg's throughput) are met. By default both run as the issue
+# gives them: --method floating, and each
 # program's own thread count (stereoretarget and ffmpeg both use every CPU
 # they may run on); --threads T passes T to both.
 set -euo pipefail
@@ -56,6 +58,14 @@ report() {  # CLIP FRAMES OURS_MEDIAN FFMPEG_MEDIAN PAIRED_RATIO_MEDIAN
   printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$4" 'BEGIN {print n / t}')" "$4"
   printf 'ratio (ours / ffmpeg)          %7.2f  (median of the rounds'"'"' own ratios: %.2f)\n' \
     "$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')" "$5"
+  verdict "$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')" "$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')"
+}
+# Issue 6's targets on this 2-core machine: >= 60 fps end to end and at
+# least half of the ffmpeg pipeline's throughput.
+verdict() {  # FPS RATIO
+  awk -v f="$1" -v r="$2" 'BEGIN {
+    printf "targets: 60 fps %s (%.1f), half of ffmpeg %s (%.2f)\n", (f >= 60 ? "met" : "MISSED"), f, (r >= 0.5 ? "met" : "MISSED"), r
+  }'
 }
 
 [ "$steady" = auto ] && steady=$((5 * frames))
@@ -88,4 +98,5 @@ awk -v n1="$frames" -v n2="$steady" -v o1="$(med "${o1[@]}")" -v o2="$(med "${o2
   ro = (n2 - n1) / (o2 - o1); rf = (n2 - n1) / (f2 - f1)
   printf "steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f (median of the rounds'"'"' own: %.2f)\n", n1, n2, ro, rf, ro / rf, rs
   printf "startup: stereoretarget %.2f s, ffmpeg %.2f s\n", o1 - n1 / ro, f1 - n1 / rf
+  printf "steady state targets: 60 fps %s (%.1f), half of ffmpeg %s (%.2f)\n", (ro >= 60 ? "met" : "MISSED"), ro, (ro / rf >= 0.5 ? "met" : "MISSED"), ro / rf
 }'
