@@ -52,20 +52,23 @@ ours_threads=() theirs_threads=()
 if [ "$threads" != default ]; then ours_threads=(--threads "$threads") theirs_threads=(-threads "$threads"); fi
 ours() { time_of $bin/stereoretarget -i "$1" --aspect 4:3 --method "$method" "${ours_threads[@]}" -o - --quiet; }
 theirs() { time_of ffmpeg -v error "${theirs_threads[@]}" -i "$1" -vf scale=2880:1080 -f rawvideo -; }
-report() {  # CLIP FRAMES OURS_MEDIAN FFMPEG_MEDIAN PAIRED_RATIO_MEDIAN
-  printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %s, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
-  printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')" "$3"
-  printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$(awk -v n="$2" -v t="$4" 'BEGIN {print n / t}')" "$4"
-  printf 'ratio (ours / ffmpeg)          %7.2f  (median of the rounds'"'"' own ratios: %.2f)\n' \
-    "$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')" "$5"
-  verdict "$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')" "$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')"
-}
 # Issue 6's targets on this 2-core machine: >= 60 fps end to end and at
 # least half of the ffmpeg pipeline's throughput.
-verdict() {  # FPS RATIO
-  awk -v f="$1" -v r="$2" 'BEGIN {
-    printf "targets: 60 fps %s (%.1f), half of ffmpeg %s (%.2f)\n", (f >= 60 ? "met" : "MISSED"), f, (r >= 0.5 ? "met" : "MISSED"), r
+verdict() {  # LABEL FPS RATIO
+  awk -v l="$1" -v f="$2" -v r="$3" 'BEGIN {
+    printf "%s: 60 fps %s (%.1f), half of ffmpeg %s (%.2f)\n", l, (f >= 60 ? "met" : "MISSED"), f, (r >= 0.5 ? "met" : "MISSED"), r
   }'
+}
+report() {  # CLIP FRAMES OURS_MEDIAN FFMPEG_MEDIAN PAIRED_RATIO_MEDIAN
+  local ours_fps theirs_fps ratio
+  ours_fps=$(awk -v n="$2" -v t="$3" 'BEGIN {print n / t}')
+  theirs_fps=$(awk -v n="$2" -v t="$4" 'BEGIN {print n / t}')
+  ratio=$(awk -v a="$4" -v b="$3" 'BEGIN {print a / b}')
+  printf 'clip: %s (%d frames, 1920x1080 per eye, sbs), threads %s, median of %d runs\n' "$1" "$2" "$threads" "$repeat"
+  printf 'stereoretarget --method %-9s %7.1f fps  (%.2f s)\n' "$method" "$ours_fps" "$3"
+  printf 'ffmpeg -vf scale=2880:1080     %7.1f fps  (%.2f s)\n' "$theirs_fps" "$4"
+  printf 'ratio (ours / ffmpeg)          %7.2f  (median of the rounds'"'"' own ratios: %.2f)\n' "$ratio" "$5"
+  verdict targets "$ours_fps" "$ratio"
 }
 
 [ "$steady" = auto ] && steady=$((5 * frames))
@@ -93,10 +96,13 @@ med() { printf '%s\n' "$@" | median; }
 report "$clip" "$frames" "$(med "${o1[@]}")" "$(med "${f1[@]}")" "$(med "${r1[@]}")"
 [ "$steady" -gt 0 ] || exit 0
 report "$clip2" "$steady" "$(med "${o2[@]}")" "$(med "${f2[@]}")" "$(med "${r2[@]}")"
-awk -v n1="$frames" -v n2="$steady" -v o1="$(med "${o1[@]}")" -v o2="$(med "${o2[@]}")" -v f1="$(med "${f1[@]}")" \
-    -v f2="$(med "${f2[@]}")" -v rs="$(med "${rs[@]}")" 'BEGIN {
+# Steady rates (ours, ffmpeg's), their ratio, and each tool's startup.
+read -r ro rf steady_ratio start_ours start_theirs < <(awk -v n1="$frames" -v n2="$steady" \
+    -v o1="$(med "${o1[@]}")" -v o2="$(med "${o2[@]}")" -v f1="$(med "${f1[@]}")" -v f2="$(med "${f2[@]}")" 'BEGIN {
   ro = (n2 - n1) / (o2 - o1); rf = (n2 - n1) / (f2 - f1)
-  printf "steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f (median of the rounds'"'"' own: %.2f)\n", n1, n2, ro, rf, ro / rf, rs
-  printf "startup: stereoretarget %.2f s, ffmpeg %.2f s\n", o1 - n1 / ro, f1 - n1 / rf
-  printf "steady state targets: 60 fps %s (%.1f), half of ffmpeg %s (%.2f)\n", (ro >= 60 ? "met" : "MISSED"), ro, (ro / rf >= 0.5 ? "met" : "MISSED"), ro / rf
-}'
+  print ro, rf, ro / rf, o1 - n1 / ro, f1 - n1 / rf
+}')
+printf 'steady state (frames %d..%d): stereoretarget %.1f fps, ffmpeg %.1f fps, ratio %.2f (median of the rounds'"'"' own: %.2f)\n' \
+  "$frames" "$steady" "$ro" "$rf" "$steady_ratio" "$(med "${rs[@]}")"
+printf 'startup: stereoretarget %.2f s, ffmpeg %.2f s\n' "$start_ours" "$start_theirs"
+verdict "steady state targets" "$ro" "$steady_ratio"
