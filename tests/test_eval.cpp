@@ -2,7 +2,9 @@
 // end-to-end run of stereoretarget-eval (docs/EVAL.md).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 
 #include <nlohmann/json.hpp>
@@ -369,8 +371,117 @@ TEST(Eval, WithoutTruthSalientIsTheSignificanceAndTheTextureStays) {
                 .exit_code,
             0);
   const std::string sum = test::read_file(dir + "/sum.md");
-  EXPECT_NE(sum.find("| linear | 0.9"), std::string::npos) << sum;
+  // No boxes: the object columns (first) are n/a, the rest as before.
+  EXPECT_NE(sum.find("| linear | n/a | n/a | n/a | n/a | n/a | n/a | n/a | 0.9"), std::string::npos) << sum;
   EXPECT_NE(sum.find("| 0.250 | 1.000 | 0.250 | 1.000 |"), std::string::npos) << sum;
+}
+
+// The object figures end to end: the sample's boxes through every kind of
+// baseline have known answers, and --sheets writes one labelled PNG per
+// chosen frame.
+TEST(Eval, EndToEndObjectFiguresAndSheets) {
+  const std::string dir = test::scratch_dir();
+  const std::string clip = dir + "/clip.y4m", truth = dir + "/truth.json", boxes = dir + "/boxes.json";
+  ASSERT_EQ(test::run(test::bin("stereoretarget-sample") + " -o " + clip + " --size 320x180 --frames 24 --pan 2" +
+                      " --truth " + truth + " --boxes " + boxes)
+                .exit_code,
+            0);
+  const test::CommandResult r =
+      test::run(test::bin("stereoretarget-eval") + " -i " + clip + " --in-layout sbs --truth " + truth +
+                " --objects " + boxes + " --aspect 4:3 --methods floating,linear,crop,letterbox --json " + dir +
+                "/out.json --markdown " + dir + "/out.md --sheets " + dir + "/sheets");
+  ASSERT_EQ(r.exit_code, 0) << r.stderr_text;
+  const nlohmann::json j = nlohmann::json::parse(test::read_file(dir + "/out.json"));
+  ASSERT_TRUE(j["objects"].is_object());
+  EXPECT_EQ(j["objects"]["watched"], true);
+  const nlohmann::json& lin = j["methods"]["linear"];
+  EXPECT_GT(lin["object_samples"].get<int>(), 24);
+  EXPECT_NEAR(lin["object_aspect_mean"].get<double>(), std::log(4.0 / 3.0), 1e-5);
+  EXPECT_NEAR(lin["object_aspect_p95"].get<double>(), std::log(4.0 / 3.0), 1e-5);
+  EXPECT_NEAR(lin["object_scale_mean"].get<double>(), std::sqrt(0.75), 1e-5);
+  EXPECT_NEAR(lin["object_scale_min"].get<double>(), std::sqrt(0.75), 1e-5);
+  EXPECT_EQ(lin["object_kept_min"].get<double>(), 1.0);
+  const nlohmann::json& crop = j["methods"]["crop"];
+  EXPECT_NEAR(crop["object_aspect_p95"].get<double>(), 0.0, 1e-5);
+  EXPECT_NEAR(crop["object_scale_min"].get<double>(), 1.0, 1e-5);
+  const nlohmann::json& box = j["methods"]["letterbox"];
+  EXPECT_NEAR(box["object_aspect_p95"].get<double>(), 0.0, 1e-5);
+  EXPECT_NEAR(box["object_scale_mean"].get<double>(), 0.75, 1e-5);
+  EXPECT_EQ(box["object_kept_min"].get<double>(), 1.0);
+  for (const char* m : {"linear", "crop", "letterbox"}) EXPECT_EQ(j["methods"][m]["jump_px"].get<double>(), 0.0) << m;
+  const nlohmann::json& fl = j["methods"]["floating"];
+  EXPECT_TRUE(fl["jump_px"].is_number());
+  EXPECT_LT(fl["object_aspect_mean"].get<double>(), lin["object_aspect_mean"].get<double>());
+  // The headline columns first.
+  const std::string md = test::read_file(dir + "/out.md");
+  ASSERT_NE(md.find("obj. aspect"), std::string::npos) << md;
+  EXPECT_LT(md.find("jump (px)"), md.find("CCef_T"));
+  EXPECT_NE(md.find("| linear | 0.288 | 0.288 | 0.866 | 0.866 | 1.000 | 1.000 | 0.00 |"), std::string::npos) << md;
+  // Sheets: 1 to 6 frames, at least 24 / 12 = 2 apart.
+  std::vector<int> frames;
+  for (const auto& e : std::filesystem::directory_iterator(dir + "/sheets")) {
+    const std::string name = e.path().filename().string();
+    ASSERT_EQ(name.rfind("clip_f", 0), 0u) << name;
+    ASSERT_EQ(name.substr(name.size() - 4), ".png") << name;
+    frames.push_back(std::stoi(name.substr(6)));
+    EXPECT_GT(std::filesystem::file_size(e.path()), 1000u) << name;
+  }
+  std::sort(frames.begin(), frames.end());
+  ASSERT_GE(frames.size(), 4u);
+  ASSERT_LE(frames.size(), 6u);
+  for (std::size_t i = 1; i < frames.size(); ++i) EXPECT_GE(frames[i] - frames[i - 1], 2);
+  // A sheet is the source panel and four method panels (up to 4 a row: two
+  // rows), the source at 320 wide.
+  const std::string probe = test::ffprobe_json(dir + "/sheets/clip_f" + std::to_string(frames[0]) + ".png");
+  const nlohmann::json pj = nlohmann::json::parse(probe);
+  EXPECT_EQ(pj["streams"][0]["width"].get<int>(), 8 + 4 * (320 + 8)) << probe;
+}
+
+TEST(Eval, BadSheetsOrObjectsFailBeforeTheRuns) {
+  const std::string dir = test::scratch_dir();
+  test::write_text(dir + "/blocker", "a file, not a folder\n");
+  test::write_text(dir + "/boxes.json", "{\"format\": \"stereoretarget-objects\", \"version\": 1}\n");
+  const std::string base = test::bin("stereoretarget-eval") + " -i " + dir + "/missing.y4m --aspect 4:3 --json " +
+                           dir + "/out.json";
+  for (const std::string& extra : {" --sheets " + dir + "/blocker/sheets", " --sheets " + dir + "/blocker",
+                                   " --objects " + dir + "/boxes.json", " --objects " + dir + "/absent.json"}) {
+    const test::CommandResult r = test::run(base + extra);
+    EXPECT_EQ(r.exit_code, 1) << extra << ": " << r.stderr_text;
+    EXPECT_EQ(r.stderr_text.rfind("stereoretarget-eval: error: ", 0), 0u) << r.stderr_text;
+    EXPECT_EQ(std::count(r.stderr_text.begin(), r.stderr_text.end(), '\n'), 1) << r.stderr_text;
+    // Named: the option's folder, or the boxes file (not the missing input).
+    EXPECT_EQ(r.stderr_text.find("missing.y4m"), std::string::npos) << r.stderr_text;
+  }
+  EXPECT_FALSE(test::file_exists(dir + "/out.json"));
+}
+
+// --summarize folds the object figures over the clips with watched objects
+// only: the mean of the means, the smallest minimum, the largest p95 and jump.
+TEST(Eval, SummarizeFoldsTheObjectFiguresOverWatchedClips) {
+  const std::string dir = test::scratch_dir();
+  auto result = [&](const std::string& name, const std::string& objects, double aspect, double p95, double scale_min,
+                    double kept_min, double jump) {
+    nlohmann::json m = {{"object_aspect_mean", aspect}, {"object_aspect_p95", p95},
+                        {"object_scale_mean", 0.9},     {"object_scale_min", scale_min},
+                        {"object_kept_mean", 1.0},      {"object_kept_min", kept_min},
+                        {"jump_px", jump},              {"ccef_t", 1.0},
+                        {"uncovered_pixels", 0}};
+    nlohmann::json j = {{"clip", name}, {"objects", nlohmann::json::parse(objects)}, {"methods", {{"linear", m}}}};
+    test::write_text(dir + "/" + name + ".json", j.dump());
+    return dir + "/" + name + ".json";
+  };
+  const std::string a = result("a", "{\"watched\": true}", 0.2, 0.3, 0.8, 0.9, 1.0);
+  const std::string b = result("b", "{\"watched\": true}", 0.4, 0.5, 0.6, 0.95, 3.0);
+  const std::string c = result("c", "{\"watched\": false}", 9, 9, 0.01, 0.01, 100);  // left out
+  const std::string d = result("d", "null", 9, 9, 0.01, 0.01, 100);                   // no boxes: left out
+  ASSERT_EQ(test::run(test::bin("stereoretarget-eval") + " --summarize " + dir + "/sum.md " + a + " " + b + " " + c +
+                      " " + d)
+                .exit_code,
+            0);
+  const std::string sum = test::read_file(dir + "/sum.md");
+  EXPECT_NE(sum.find("| linear | 0.300 | 0.500 | 0.900 | 0.600 | 1.000 | 0.900 | 3.00 | 1.000 |"), std::string::npos)
+      << sum;
+  EXPECT_NE(sum.find("over the 2 with watched objects"), std::string::npos) << sum;
 }
 
 TEST(Eval, EndToEndAllMethods) {

@@ -1,6 +1,6 @@
 # The evaluation (docs/EVAL.md): metrics as a library the tests link, and the
 # stereoretarget-eval program that runs the built stereoretarget per method.
-add_library(sr_eval STATIC metrics.cpp features.cpp plot.cpp)
+add_library(sr_eval STATIC metrics.cpp features.cpp objects.cpp plot.cpp)
 target_include_directories(sr_eval PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(sr_eval PUBLIC sr_runtime_core sr_io nlohmann_json::nlohmann_json)
 
@@ -14,7 +14,7 @@ add_dependencies(stereoretarget-eval stereoretarget)
 # program. The tests folder is added after tools/, so hook them up once the
 # whole project has been read.
 function(sr_eval_hook_tests)
-  foreach(t test_eval test_methods_eval)
+  foreach(t test_eval test_methods_eval test_objects)
     if(TARGET ${t})
       target_link_libraries(${t} PRIVATE sr_eval)
       add_dependencies(${t} stereoretarget-eval)

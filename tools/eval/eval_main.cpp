@@ -3,8 +3,9 @@
 // metrics of docs/EVAL.md per clip, as JSON, a markdown table and plots.
 //
 //   stereoretarget-eval -i IN [-i IN_RIGHT] [--in-layout L] [--truth TRUTH.json]
-//       (--aspect W:H | --size WxH) [--methods a,b,...] --json OUT.json
-//       [--markdown OUT.md] [--plots DIR] [--name CLIP] [--keep-temp]
+//       [--objects BOXES.json] (--aspect W:H | --size WxH) [--methods a,b,...]
+//       --json OUT.json [--markdown OUT.md] [--plots DIR] [--sheets DIR]
+//       [--name CLIP] [--keep-temp]
 //   stereoretarget-eval --summarize OUT.md [--title T] RESULT.json...
 #include <unistd.h>
 
@@ -16,6 +17,7 @@
 #include <fstream>
 #include <map>
 #include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -28,6 +30,7 @@
 #include "runtime/image.h"
 #include "tools/eval/features.h"
 #include "tools/eval/metrics.h"
+#include "tools/eval/objects.h"
 #include "tools/eval/plot.h"
 #include "tools/sample/truth.h"
 
@@ -48,10 +51,21 @@ const char* const kMetricKeys[] = {"ccef_t",
                                    "vertical_disparity_mean",
                                    "jitter",
                                    "uncovered_pixels"};
+// The headline figures, on the object boxes (docs/EVAL.md), and how
+// --summarize folds them over the clips with watched objects.
+enum class Fold { kMean, kMin, kMax };
+struct HeadlineKey {
+  const char* key;
+  Fold fold;
+};
+const HeadlineKey kHeadlineKeys[] = {{"object_aspect_mean", Fold::kMean}, {"object_aspect_p95", Fold::kMax},
+                                     {"object_scale_mean", Fold::kMean},  {"object_scale_min", Fold::kMin},
+                                     {"object_kept_mean", Fold::kMean},   {"object_kept_min", Fold::kMin},
+                                     {"jump_px", Fold::kMax}};
 
 struct Options {
   std::vector<std::string> inputs;
-  std::string in_layout, truth, aspect, size, json_out, markdown, plots, name;
+  std::string in_layout, truth, objects, aspect, size, json_out, markdown, plots, sheets, name;
   std::vector<std::string> methods;
   bool keep_temp = false;
   // --summarize
@@ -88,12 +102,14 @@ Options parse(int argc, char** argv) {
     if (a == "-i") o.inputs.push_back(value());
     else if (a == "--in-layout") o.in_layout = value();
     else if (a == "--truth") o.truth = value();
+    else if (a == "--objects") o.objects = value();
     else if (a == "--aspect") o.aspect = value();
     else if (a == "--size") o.size = value();
     else if (a == "--methods") o.methods = split(value(), ',');
     else if (a == "--json") o.json_out = value();
     else if (a == "--markdown") o.markdown = value();
     else if (a == "--plots") o.plots = value();
+    else if (a == "--sheets") o.sheets = value();
     else if (a == "--name") o.name = value();
     else if (a == "--keep-temp") o.keep_temp = true;
     else if (a == "--summarize") o.summarize = value();
@@ -147,6 +163,7 @@ struct SourceMeasure {
   Size eye;  // display
   int frames = 0;
   bool from_truth = false;
+  std::vector<int> cuts;  // the truth's scene cuts (synthetic clips)
   std::vector<SourceTrajectory> trajectories;
   std::vector<SourceCorrespondence> correspondences;
   // With truth: the foreground masks (salient_kept, shape_distortion).
@@ -164,6 +181,7 @@ SourceMeasure measure_truth(const sample::TruthFile& t) {
   m.eye = t.eye_size;
   m.frames = t.frames;
   m.from_truth = true;
+  m.cuts = t.cuts;
   const int w = t.eye_size.width, h = t.eye_size.height;
   // Trajectories: object centres per eye and id (ids are unique per scene).
   std::map<std::pair<int, int>, SourceTrajectory> by_id;
@@ -342,11 +360,35 @@ json num(const std::optional<double>& v) { return v && std::isfinite(*v) ? json(
 struct MethodResult {
   json metrics;
   std::vector<Trajectory> trajectories;  // for the plots
+  std::vector<ObjectSample> object_samples;  // for the sheets
+  WarpFile warp;                             // kept for the sheets only
   std::string output_video, output_layout;
   Size output_eye;
 };
 
-Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t uncovered, MethodResult* r) {
+// The headline figures: what the method does to the boxed objects (left
+// eye), and the largest mean move of the mesh between frames (both eyes).
+void evaluate_objects(const SourceMeasure& sm, const WarpFile& wf, const ObjectsFile* objects, MethodResult* r,
+                      json* j) {
+  r->object_samples.clear();
+  if (objects && objects->watched) r->object_samples = object_samples(*objects, wf, sm.eye);
+  const ObjectFigures f = object_figures(r->object_samples);
+  const bool measured = objects && objects->watched;
+  auto fig = [&](const std::optional<double>& v) { return measured ? num(v) : json(nullptr); };
+  (*j)["object_aspect_mean"] = fig(f.aspect_mean);
+  (*j)["object_aspect_p95"] = fig(f.aspect_p95);
+  (*j)["object_scale_mean"] = fig(f.scale_mean);
+  (*j)["object_scale_min"] = fig(f.scale_min);
+  (*j)["object_kept_mean"] = fig(f.kept_mean);
+  (*j)["object_kept_min"] = fig(f.kept_min);
+  std::vector<int> cuts = sm.cuts;
+  if (objects) cuts.insert(cuts.end(), objects->cuts.begin(), objects->cuts.end());
+  (*j)["jump_px"] = num(jump_px(wf, cuts));
+  (*j)["object_samples"] = f.samples;
+}
+
+Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t uncovered, const ObjectsFile* objects,
+                       MethodResult* r) {
   const double sx = static_cast<double>(wf.output_eye.width) / sm.eye.width;
   const double sy = static_cast<double>(wf.output_eye.height) / sm.eye.height;
   auto mesh_at = [&](int frame, int eye) -> const WarpMesh* {
@@ -394,6 +436,7 @@ Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t unco
   const VerticalDisparity vd = vertical_disparity(cs, sy);
   json& j = r->metrics;
   j = json::object();
+  evaluate_objects(sm, wf, objects, r, &j);
   j["ccef_t"] = num(ccef_t(r->trajectories));
   j["ccef_d"] = num(ccef_d(cs));
   j["shape_distortion"] = num(acc.shape_distortion());
@@ -418,17 +461,23 @@ std::string cell(const json& v, int digits) {
   return b;
 }
 
-// "shape distortion" / "salient kept" are measured on the significance
-// (the truth foreground when given); "(texture)" on the texture proxy.
+// The object columns come first: they are the headline, measured on boxes
+// that know nothing of the method. "shape distortion" / "salient kept" are
+// measured on the significance (the truth foreground when given);
+// "(texture)" on the texture proxy.
 std::string table_header() {
-  return "| method | CCef_T | CCef_D | shape distortion | salient kept | shape dist. (texture) | kept (texture) "
+  return "| method | obj. aspect | obj. aspect p95 | obj. scale | obj. scale min | obj. kept | obj. kept min "
+         "| jump (px) | CCef_T | CCef_D | shape distortion | salient kept | shape dist. (texture) | kept (texture) "
          "| vert. disp. max (px) | vert. disp. mean (px) | jitter (px) | uncovered px |\n"
-         "|---|---|---|---|---|---|---|---|---|---|---|\n";
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
 }
 std::string table_row(const std::string& method, const json& m) {
-  // Results written before the texture keys existed read them as n/a.
+  // Results written before a key existed read it as n/a.
   auto at = [&](const char* key) { return m.contains(key) ? m[key] : json(nullptr); };
-  return "| " + method + " | " + cell(at("ccef_t"), 3) + " | " + cell(at("ccef_d"), 3) + " | " +
+  return "| " + method + " | " + cell(at("object_aspect_mean"), 3) + " | " + cell(at("object_aspect_p95"), 3) +
+         " | " + cell(at("object_scale_mean"), 3) + " | " + cell(at("object_scale_min"), 3) + " | " +
+         cell(at("object_kept_mean"), 3) + " | " + cell(at("object_kept_min"), 3) + " | " + cell(at("jump_px"), 2) +
+         " | " + cell(at("ccef_t"), 3) + " | " + cell(at("ccef_d"), 3) + " | " +
          cell(at("shape_distortion"), 3) + " | " + cell(at("salient_kept"), 3) + " | " +
          cell(at("shape_distortion_texture"), 3) + " | " + cell(at("salient_kept_texture"), 3) + " | " +
          cell(at("vertical_disparity_max"), 2) + " | " + cell(at("vertical_disparity_mean"), 3) + " | " +
@@ -442,10 +491,15 @@ void write_text(const std::string& path, const std::string& text) {
 }
 
 int summarize(const Options& o) {
-  // Averages every metric per method over the clips that define it.
+  // Averages every metric per method over the clips that define it; the
+  // headline figures only over the clips with watched objects, folded as
+  // kHeadlineKeys says (the mean of the means, the smallest minimum, the
+  // largest p95 and jump).
   std::vector<std::string> order;
   std::map<std::string, std::map<std::string, std::pair<double, int>>> sums;
+  std::map<std::string, std::map<std::string, std::optional<double>>> folded;
   std::string per_clip;
+  int watched_clips = 0;
   for (const std::string& path : o.results) {
     std::ifstream f(path);
     json j;
@@ -454,6 +508,8 @@ int summarize(const Options& o) {
     } catch (const json::exception& e) {
       fail("cannot read '" + path + "': " + e.what());
     }
+    const bool watched = j.contains("objects") && j["objects"].is_object() && j["objects"].value("watched", false);
+    watched_clips += watched;
     per_clip += "\n#### " + j.value("clip", path) + "\n\n" + table_header();
     for (auto& [method, m] : j["methods"].items()) {
       if (std::find(order.begin(), order.end(), method) == order.end()) order.push_back(method);
@@ -463,13 +519,36 @@ int summarize(const Options& o) {
           sums[method][k].first += m[k].get<double>();
           sums[method][k].second += 1;
         }
+      if (!watched) continue;
+      for (const HeadlineKey& h : kHeadlineKeys) {
+        if (!m.contains(h.key) || !m[h.key].is_number()) continue;
+        const double v = m[h.key].get<double>();
+        if (h.fold == Fold::kMean) {
+          sums[method][h.key].first += v;
+          sums[method][h.key].second += 1;
+          continue;
+        }
+        std::optional<double>& acc = folded[method][h.key];
+        acc = !acc ? v : h.fold == Fold::kMin ? std::min(*acc, v) : std::max(*acc, v);
+      }
     }
   }
   std::string md = "### " + (o.title.empty() ? std::string("Average") : o.title) + " (" +
-                   std::to_string(o.results.size()) + " clips, mean over the clips that define each metric)\n\n" +
+                   std::to_string(o.results.size()) +
+                   " clips, mean over the clips that define each metric; the object columns and jump over the " +
+                   std::to_string(watched_clips) +
+                   " with watched objects: means averaged, minimums the smallest, p95 and jump the largest)\n\n" +
                    table_header();
   for (const std::string& method : order) {
     json m;
+    for (const HeadlineKey& h : kHeadlineKeys) {
+      if (h.fold == Fold::kMean) {
+        const auto& s = sums[method][h.key];
+        m[h.key] = s.second ? json(s.first / s.second) : json(nullptr);
+      } else {
+        m[h.key] = num(folded[method][h.key]);
+      }
+    }
     for (const char* k : kMetricKeys) {
       const auto& s = sums[method][k];
       m[k] = s.second ? json(s.first / s.second) : json(nullptr);
@@ -499,8 +578,191 @@ bool read_frame(const std::string& path, int index, Image420* out) {
   return any;
 }
 
+// The frames of `wanted` (indices) of a video, read in one pass.
+void read_frames(const std::string& path, const std::set<int>& wanted, std::map<int, Image420>* out) {
+  out->clear();
+  VideoReader r;
+  if (wanted.empty() || !r.open(path).is_ok()) return;
+  const Size size = r.info().size;
+  Image420 img;
+  img.allocate(size.width, size.height);
+  int64_t pts = 0;
+  for (int i = 0; i <= *wanted.rbegin(); ++i) {
+    if (!r.read_video(img, &pts).is_ok()) break;
+    if (!wanted.count(i)) continue;
+    (*out)[i] = std::move(img);
+    img = Image420();
+    img.allocate(size.width, size.height);
+  }
+}
+
+// Nearest-neighbour resampling (a half-width stored eye to its display size).
+Image420 resized(const Image420& src, Size size) {
+  Image420 out;
+  out.allocate(size.width, size.height);
+  for (int p = 0; p < Image420::kPlanes; ++p) {
+    const int sw = src.plane_width(p), sh = src.plane_height(p), dw = out.plane_width(p), dh = out.plane_height(p);
+    for (int y = 0; y < dh; ++y) {
+      const uint8_t* in = src.row(p, std::min(sh - 1, y * sh / dh));
+      uint8_t* row = out.row(p, y);
+      for (int x = 0; x < dw; ++x) row[x] = in[std::min(sw - 1, x * sw / dw)];
+    }
+  }
+  return out;
+}
+
+// The left eye of a decoded frame (`rect` of it) at the display size.
+Image420 left_eye(const Image420& packed, const ImageRect& rect, Size display) {
+  Image420 eye;
+  eye.allocate(rect.width, rect.height);
+  copy_rect(packed, rect, eye);
+  if (rect.width == display.width && rect.height == display.height) return eye;
+  return resized(eye, display);
+}
+
+// Where the left eye is in the decoded frames of the source and of a
+// method's video.
+ImageRect source_left_rect(const SourceReader& src, Size packed) {
+  return src.files == 2 || src.layout == StereoLayout::kMono ? ImageRect{0, 0, packed.width, packed.height}
+                                                             : eye_rect(src.layout, packed, 0);
+}
+ImageRect output_left_rect(const std::string& output_layout, Size packed) {
+  const auto layout = parse_stereo_layout(output_layout);
+  return layout && *layout != StereoLayout::kMono ? eye_rect(*layout, packed, 0)
+                                                  : ImageRect{0, 0, packed.width, packed.height};
+}
+
+// A folder the program will write into, made and tried before any method
+// runs, so a bad path fails in a second and not after the runs.
+Status prepare_output_dir(const std::string& option, const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (!fs::is_directory(dir)) {
+    return io_error("cannot create the " + option + " folder '" + dir + "'" +
+                    (ec ? ": " + ec.message() : std::string(": a file is in the way")));
+  }
+  const std::string probe = dir + "/.stereoretarget-eval-probe";
+  {
+    std::ofstream f(probe);
+    f << "probe\n";
+    if (!f) return io_error("cannot write into the " + option + " folder '" + dir + "'");
+  }
+  fs::remove(probe, ec);
+  return Status::ok();
+}
+
+std::string fixed(double v, int digits) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.*f", digits, v);
+  return b;
+}
+
+const WarpMesh* left_mesh_at(const WarpFile& wf, int frame) {
+  if (frame >= 0 && frame < static_cast<int>(wf.frames.size()) && wf.frames[static_cast<std::size_t>(frame)].frame == frame)
+    return wf.frames[static_cast<std::size_t>(frame)].eye_for_source(0);
+  for (const WarpFrame& f : wf.frames)
+    if (f.frame == frame) return f.eye_for_source(0);
+  return nullptr;
+}
+
+// The frames of a clip's sheets: those where the objects fare worst under
+// the floating warp (the largest mean object_aspect over the frame's
+// objects; the first method when floating is not run), at least
+// max(1, N / 12) frames apart, at most kSheetFrames. Without a box, frames
+// spread from the first one.
+constexpr int kSheetFrames = 6;
+std::set<int> sheet_frames(const Options& o, const SourceMeasure& sm,
+                           const std::map<std::string, MethodResult>& results) {
+  const std::string scorer = results.count("floating") ? std::string("floating") : o.methods.front();
+  std::map<int, std::pair<double, int>> per_frame;
+  for (const ObjectSample& s : results.at(scorer).object_samples) {
+    per_frame[s.frame].first += s.fit.aspect;
+    per_frame[s.frame].second += 1;
+  }
+  std::vector<std::pair<double, int>> candidates;  // (score, frame)
+  if (per_frame.empty())
+    for (int f = 0; f < sm.frames; ++f) candidates.emplace_back(0.0, f);
+  for (const auto& [f, sum] : per_frame) candidates.emplace_back(sum.first / sum.second, f);
+  std::stable_sort(candidates.begin(), candidates.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  const int gap = std::max(1, sm.frames / 12);
+  std::set<int> chosen;
+  for (const auto& [score, f] : candidates) {
+    if (static_cast<int>(chosen.size()) >= kSheetFrames) break;
+    bool far = true;
+    for (int g : chosen) far = far && std::abs(f - g) >= gap;
+    if (far) chosen.insert(f);
+  }
+  return chosen;
+}
+
+// One PNG per chosen frame: the source left eye with the boxes, then every
+// method's output left eye with each box mapped through its mesh.
+void make_sheets(const Options& o, const SourceMeasure& sm, const ObjectsFile* objects,
+                 const std::map<std::string, MethodResult>& results) {
+  const std::set<int> frames = sheet_frames(o, sm, results);
+  std::map<int, Image420> source_frames;
+  SourceReader src;
+  const bool have_source = src.open(o).is_ok();
+  if (have_source) read_frames(o.inputs[0], frames, &source_frames);
+  std::map<std::string, std::map<int, Image420>> method_frames;
+  for (const std::string& method : o.methods) read_frames(results.at(method).output_video, frames, &method_frames[method]);
+  // The boxes present in a frame, on the evaluated eye, clipped to it.
+  auto boxes_at = [&](int frame) {
+    std::vector<std::pair<int, ObjectBox>> out;  // (object id, box)
+    if (!objects) return out;
+    for (const ObjectTrack& t : objects->objects)
+      if (const std::optional<ObjectBox> b = box_at(*objects, t, frame, sm.eye))
+        if (const std::optional<ObjectBox> c = clip_box(*b, sm.eye)) out.emplace_back(t.id, *c);
+    return out;
+  };
+  for (const int frame : frames) {
+    const std::vector<std::pair<int, ObjectBox>> boxes = boxes_at(frame);
+    std::vector<SheetPanel> panels;
+    auto outlines = [&](const WarpMesh* mesh, SheetPanel* panel) {
+      for (std::size_t i = 0; i < boxes.size(); ++i)
+        panel->lines.push_back(SheetPolyline{box_outline(mesh, sm.eye, boxes[i].second), static_cast<int>(i),
+                                             std::to_string(boxes[i].first)});
+    };
+    if (const auto it = source_frames.find(frame); it != source_frames.end()) {
+      SheetPanel p;
+      p.title = "source, left eye";
+      p.subtitle = std::to_string(sm.eye.width) + "x" + std::to_string(sm.eye.height) + ", " +
+                   std::to_string(boxes.size()) + (boxes.size() == 1 ? " box" : " boxes");
+      const Size packed{it->second.width(), it->second.height()};
+      p.image = left_eye(it->second, source_left_rect(src, packed), sm.eye);
+      outlines(nullptr, &p);
+      panels.push_back(std::move(p));
+    }
+    for (const std::string& method : o.methods) {
+      const MethodResult& r = results.at(method);
+      const auto it = method_frames[method].find(frame);
+      if (it == method_frames[method].end()) {
+        std::fprintf(stderr, "stereoretarget-eval: warning: no frame %d in %s's video for the sheet\n", frame,
+                     method.c_str());
+        continue;
+      }
+      double aspect = 0, kept = 0;
+      int n = 0;
+      for (const ObjectSample& s : r.object_samples)
+        if (s.frame == frame) aspect += s.fit.aspect, kept += s.fit.kept, ++n;
+      SheetPanel p;
+      p.title = method;
+      p.subtitle = n ? "aspect " + fixed(aspect / n, 3) + "  kept " + fixed(kept / n, 2) : "no object";
+      const Size packed{it->second.width(), it->second.height()};
+      p.image = left_eye(it->second, output_left_rect(r.output_layout, packed), r.output_eye);
+      outlines(left_mesh_at(r.warp, frame), &p);
+      panels.push_back(std::move(p));
+    }
+    const std::string path = o.sheets + "/" + o.name + "_f" + std::to_string(frame) + ".png";
+    const std::string title = o.name + "  frame " + std::to_string(frame) + " of " + std::to_string(sm.frames) +
+                              "  to " + (o.aspect.empty() ? o.size : o.aspect);
+    const Status s = write_contact_sheet(path, title, panels);
+    if (!s.is_ok()) fail("cannot write the sheet '" + path + "': " + s.message());
+  }
+}
+
 void make_plots(const Options& o, const SourceMeasure& sm, const std::map<std::string, MethodResult>& results) {
-  fs::create_directories(o.plots);
   for (const auto& [method, r] : results) {
     const Status s = write_trajectory_plot(o.plots + "/trajectories_" + method + ".png", sm.eye, r.output_eye,
                                            r.trajectories);
@@ -599,6 +861,17 @@ void significance_salient(const WarpFile& wf, SourceMeasure* sm) {
 }
 
 int run(const Options& o) {
+  // Everything that can fail on the user's input fails before the runs.
+  std::optional<ObjectsFile> objects;
+  if (!o.objects.empty()) {
+    objects.emplace();
+    const Status s = load_objects(o.objects, &*objects);
+    if (!s.is_ok()) fail(s.message());
+  }
+  for (const auto& [option, dir] : {std::pair{"--plots", o.plots}, std::pair{"--sheets", o.sheets}})
+    if (!dir.empty())
+      if (const Status s = prepare_output_dir(option, dir); !s.is_ok()) fail(s.message());
+  const bool with_video = !o.plots.empty() || !o.sheets.empty();
   SourceMeasure sm;
   if (!o.truth.empty()) {
     sample::TruthFile truth;
@@ -620,13 +893,27 @@ int run(const Options& o) {
   doc["features_from"] = sm.from_truth ? "truth" : "klt+block-matching";
   doc["salient_from"] = sm.from_truth ? "truth" : "floating significance";
   doc["source_eye"] = {sm.eye.width, sm.eye.height};
+  if (objects) {
+    const ObjectsFile& f = *objects;
+    doc["objects"] = {{"file", o.objects}, {"clip", f.clip}, {"watched", f.watched},
+                      {"objects", f.objects.size()}, {"eye_size", {f.eye_size.width, f.eye_size.height}}};
+    // Boxes are scaled to the evaluated eye; a different shape means the
+    // file was drawn on another picture.
+    const double file_aspect = static_cast<double>(f.eye_size.width) / f.eye_size.height;
+    const double eye_aspect = static_cast<double>(sm.eye.width) / sm.eye.height;
+    if (std::fabs(file_aspect / eye_aspect - 1) > 0.02)
+      std::fprintf(stderr, "stereoretarget-eval: warning: '%s' boxes a %dx%d eye, the clip's eye is %dx%d\n",
+                   o.objects.c_str(), f.eye_size.width, f.eye_size.height, sm.eye.width, sm.eye.height);
+  } else {
+    doc["objects"] = nullptr;
+  }
   // Without truth the salient set is our own significance: the floating
   // run's export, read before any method is measured (run for it alone when
   // --methods leaves floating out).
   MethodRun floating;
   const bool floating_listed = std::find(o.methods.begin(), o.methods.end(), "floating") != o.methods.end();
   if (!sm.from_truth) {
-    floating = run_method(o, tmp, "floating", floating_listed && !o.plots.empty());
+    floating = run_method(o, tmp, "floating", floating_listed && with_video);
     significance_salient(floating.warp, &sm);
     doc["significance_eye_frames"] = {{"used", sm.significance.size()},
                                       {"degenerate", sm.significance_degenerate}};
@@ -634,10 +921,12 @@ int run(const Options& o) {
   doc["methods"] = json::object();
   for (const std::string& method : o.methods) {
     MethodRun run = method == "floating" && !sm.from_truth ? std::move(floating)
-                                                           : run_method(o, tmp, method, !o.plots.empty());
+                                                           : run_method(o, tmp, method, with_video);
     MethodResult& r = results[method];
-    const Status s = evaluate_method(sm, run.warp, run.stats["render"].value("uncovered_pixels", int64_t{0}), &r);
+    const Status s = evaluate_method(sm, run.warp, run.stats["render"].value("uncovered_pixels", int64_t{0}),
+                                     objects ? &*objects : nullptr, &r);
     if (!s.is_ok()) fail(s.message());
+    if (!o.sheets.empty()) r.warp = std::move(run.warp);
     r.output_video = run.video;
     r.output_eye = run.warp.output_eye;
     r.output_layout = run.stats["output"].value("layout", "sbs");
@@ -646,6 +935,7 @@ int run(const Options& o) {
     std::fprintf(stderr, "stereoretarget-eval: %s %s done\n", o.name.c_str(), method.c_str());
   }
   if (!o.plots.empty()) make_plots(o, sm, results);
+  if (!o.sheets.empty()) make_sheets(o, sm, objects ? &*objects : nullptr, results);
   write_text(o.json_out, doc.dump(2) + "\n");
   if (!o.markdown.empty()) {
     std::string md = "### " + o.name + " (" + doc["target"].get<std::string>() + ", features from " +

@@ -8,6 +8,7 @@
 
 #include "io/libav_log.h"
 #include "io/video_writer.h"
+#include "tools/sample/boxes.h"
 #include "tools/sample/sample_generator.h"
 #include "tools/sample/truth.h"
 
@@ -17,6 +18,7 @@ constexpr const char* kUsage =
     "usage: stereoretarget-sample -o OUT --truth TRUTH.json [options]\n"
     "  -o OUT            output video (.mkv .mp4 .mov .nut .y4m, - for y4m on stdout)\n"
     "  --truth PATH      ground-truth JSON (docs/TRUTH.md)\n"
+    "  --boxes PATH      also the objects' left-eye boxes for stereoretarget-eval --objects (docs/EVAL.md)\n"
     "  --size WxH        display size of each eye (default 640x360; even, >= 32)\n"
     "  --frames N        frame count (default 90)\n"
     "  --fps F           30, 29.97, 23.976, 30000/1001... (default 30)\n"
@@ -64,8 +66,18 @@ std::string lower_extension(const std::string& path) {
   return ext;
 }
 
+std::string base_name(const std::string& path) {
+  const auto slash = path.find_last_of('/');
+  return slash == std::string::npos ? path : path.substr(slash + 1);
+}
+
+std::string stem(const std::string& name) {
+  const auto dot = name.find_last_of('.');
+  return dot == std::string::npos || dot == 0 ? name : name.substr(0, dot);
+}
+
 struct Options {
-  std::string output, truth;
+  std::string output, truth, boxes;
   bool audio = false;
   sr::sample::SampleSettings settings;
 };
@@ -90,8 +102,8 @@ int parse(int argc, char** argv, Options* o, std::string* error) {
       o->audio = true;
       continue;
     }
-    static constexpr std::string_view kValued[] = {"-o", "--output", "--truth", "--size", "--frames", "--fps",
-                                                  "--layout", "--objects", "--pan", "--cuts", "--seed"};
+    static constexpr std::string_view kValued[] = {"-o", "--output", "--truth", "--boxes", "--size", "--frames",
+                                                  "--fps", "--layout", "--objects", "--pan", "--cuts", "--seed"};
     bool known = false;
     for (std::string_view k : kValued) known = known || name == k;
     if (!known) return *error = "unknown option \"" + std::string(args[i]) + "\" (see --help)", -1;
@@ -107,6 +119,9 @@ int parse(int argc, char** argv, Options* o, std::string* error) {
     } else if (name == "--truth") {
       if (v.empty()) return *error = "--truth needs a file name", -1;
       o->truth = v;
+    } else if (name == "--boxes") {
+      if (v.empty()) return *error = "--boxes needs a file name", -1;
+      o->boxes = v;
     } else if (name == "--size") {
       if (!parse_size(value, &o->settings.eye_size)) return bad("WxH, e.g. 640x360"), -1;
     } else if (name == "--frames") {
@@ -131,6 +146,8 @@ int parse(int argc, char** argv, Options* o, std::string* error) {
   if (o->output.empty()) return *error = "missing -o OUT", -1;
   if (o->truth.empty()) return *error = "missing --truth TRUTH.json", -1;
   if (o->truth == o->output) return *error = "-o and --truth name the same file", -1;
+  if (!o->boxes.empty() && (o->boxes == o->output || o->boxes == o->truth))
+    return *error = "--boxes names the same file as " + std::string(o->boxes == o->output ? "-o" : "--truth"), -1;
   const sr::Status s = sr::sample::validate(o->settings);
   if (!s.is_ok()) return *error = s.message(), -1;
   if (o->audio) {
@@ -195,7 +212,14 @@ int main(int argc, char** argv) {
   if (!s.is_ok()) return fail(1, s.message());
   s = sr::sample::save_truth(truth, opt.truth);
   if (!s.is_ok()) return fail(1, s.message());
-  std::fprintf(stderr, "wrote %s (%d frames, %dx%d per eye, %s) and %s\n", opt.output.c_str(), st.frames,
-               st.eye_size.width, st.eye_size.height, sr::stereo_layout_name(st.layout), opt.truth.c_str());
+  if (!opt.boxes.empty()) {
+    // The boxes name the clip after its video, as the evaluation does (--name).
+    const std::string source = opt.output == "-" ? std::string("-") : base_name(opt.output);
+    s = sr::sample::save_boxes(truth, opt.output == "-" ? std::string("sample") : stem(source), source, opt.boxes);
+    if (!s.is_ok()) return fail(1, s.message());
+  }
+  std::fprintf(stderr, "wrote %s (%d frames, %dx%d per eye, %s) and %s%s%s\n", opt.output.c_str(), st.frames,
+               st.eye_size.width, st.eye_size.height, sr::stereo_layout_name(st.layout), opt.truth.c_str(),
+               opt.boxes.empty() ? "" : " and ", opt.boxes.c_str());
   return 0;
 }

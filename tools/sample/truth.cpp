@@ -259,9 +259,8 @@ Status load_truth(const std::string& path, TruthFile* out) {
   return s;
 }
 
-Status save_truth(const TruthFile& truth, const std::string& path) {
+Status write_text_file(const std::string& path, const std::string& text) {
   const std::string partial = path + ".partial";
-  const std::string text = truth_to_json(truth);
   {
     std::ofstream out(partial, std::ios::binary | std::ios::trunc);
     if (!out) return io_error("cannot write " + partial);
@@ -279,6 +278,8 @@ Status save_truth(const TruthFile& truth, const std::string& path) {
   }
   return Status::ok();
 }
+
+Status save_truth(const TruthFile& truth, const std::string& path) { return write_text_file(path, truth_to_json(truth)); }
 
 void decode_mask(const std::vector<MaskRun>& runs, Size size, std::vector<uint8_t>* bitmap) {
   bitmap->assign(static_cast<std::size_t>(size.width) * size.height, 0);

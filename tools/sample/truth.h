@@ -96,6 +96,9 @@ std::string truth_to_json(const TruthFile& truth);
 // Writes "<path>.partial" and renames it to `path`, so a reader never sees a
 // half-written file.
 Status save_truth(const TruthFile& truth, const std::string& path);
+// Writes `text` to PATH.partial, then renames it to `path` (a reader never
+// sees half a file); the partial file is removed on failure.
+Status write_text_file(const std::string& path, const std::string& text);
 
 // Mask bitmap of `size` (row-major, 1 = in the mask). Runs outside the size
 // are clipped.
