@@ -8,6 +8,7 @@ packages=(
   libavformat-dev libavcodec-dev libavutil-dev libswscale-dev libswresample-dev
   ffmpeg                 # ffprobe/ffmpeg: tests read outputs back, benchmarks compare
   libeigen3-dev          # the warp solver
+  opencv-data            # trained face / upper-body cascades the analysis reads (data only, no OpenCV library)
   nlohmann-json3-dev     # truth, stats and warp-export JSON
   libgtest-dev libbenchmark-dev
   libsdl2-dev            # -o display: the window and the audio device
