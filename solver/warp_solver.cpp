@@ -38,6 +38,14 @@ constexpr float kSignificant = 0.5f;
 constexpr double kContentTol = 0.5;
 constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
+// Eq. 3's E_z weight of a floating boundary vertex's floating coordinate (x
+// of the left and right columns for a narrower target). Eq. 4 gives it k_max,
+// which against Eq. 6's beta lambda (~1e-4) froze each side's track: a side
+// moved ~0.05 px a frame, so after a fallback, or when content left an edge,
+// the boundary took seconds to float again. At this weight a side follows
+// the content within a window and still moves smoothly (the Bezier smoothing
+// and the jump_px figure of the evaluation watch it).
+constexpr double kFloatTimeWeight = 10.0;
 constexpr double kFoldStiffening = 10;
 // spread_folds() may change the map inside the crop by this much (output
 // px), locally, against a fallback that changes the whole frame by the
@@ -172,6 +180,10 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
   stiff_.assign(static_cast<std::size_t>(eyes_) * window_ * nq_, 1.0f);
   content_boost_.assign(2 * static_cast<std::size_t>(window_), 1.0f);
   anchor_x_.assign(static_cast<std::size_t>(eyes_) * nv_, 0.0);
+  shown_.assign(static_cast<std::size_t>(eyes_) * nv_ * 2, 0.0f);
+  shown_crop_.assign(static_cast<std::size_t>(eyes_), 0.0f);
+  scratch_mesh_.allocate(nc_ - 1, nr_ - 1);
+  has_shown_ = false;
   anchor_y_.assign(static_cast<std::size_t>(nv_), 0.0);
   crop_off_.assign(window_, 0.0);
   crop_raw_.assign(2 * static_cast<std::size_t>(window_), 0.0);
@@ -217,6 +229,7 @@ Status WarpSolver::open(const WarpSolverSettings& s) {
 }
 
 void WarpSolver::begin_scene() {
+  has_shown_ = false;  // a cut is a cut: nothing to blend from
   prev_count_ = 0;
   prev_shift_ = 0;
   has_anchor_ = false;
@@ -280,7 +293,8 @@ void WarpSolver::uniform_start(int f_begin) {
 double WarpSolver::z_weight(bool y, int v) const {
   const int r = v / nc_, c = v % nc_;
   const bool on_rows = r == 0 || r == nr_ - 1, on_cols = c == 0 || c == nc_ - 1;
-  if (y ? on_rows : on_cols) return s_.k_max;
+  // The floating coordinate normal to a floating face: kFloatTimeWeight.
+  if (y ? on_rows : on_cols) return y != horizontal_ ? kFloatTimeWeight : s_.k_max;
   if (!(y ? on_cols : on_rows)) return 1 - s_.alpha;
   return relax_faces_ ? 1 - s_.alpha : s_.k_max;
 }
@@ -552,10 +566,15 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
           if (e == 0 && eyes_ == 2) w_e_[n] += 1;
           // Eq. 6 on the shrunk axis; the other pair is fixed (hard).
           if (horizontal_) {
-            if (r == 0 || r == nr_ - 1) {
-              hard_[m] |= kHardStructural;
-              fixed_val_[m] = r == 0 ? 0.0 : hs_;
-            }
+            // Clarification 11: the unshrunk axis keeps its scale. Every y is
+            // the source's (the uniform start's), eliminated: Eq. 2's
+            // similarity then holds a significant object's width to its
+            // height, scale 1, instead of letting it shrink uniformly and
+            // pushing the height it lost into a vertical stretch of the rest
+            // of its column (the top and bottom rows are fixed). Rows stay
+            // level by construction: no vertical disparity.
+            hard_[m] |= kHardStructural;
+            fixed_val_[m] = uniform_[m];
             if (c == 0 || c == nc_ - 1) {
               const float lambda = c == 0 ? gs.left[r] : gs.right[r];
               const double target = c == 0 ? edge_lo_ : edge_hi_;
@@ -572,10 +591,10 @@ void WarpSolver::assemble(const GridSignificance* const* sig) {
               }
             }
           } else {
-            if (c == 0 || c == nc_ - 1) {
-              hard_[n] |= kHardStructural;
-              fixed_val_[n] = c == 0 ? 0.0 : ws_;
-            }
+            // The same, transposed: every x is the source's, in both eyes
+            // (so Eq. 5 holds exactly and the disparity is the source's).
+            hard_[n] |= kHardStructural;
+            fixed_val_[n] = uniform_[n];
             if (r == 0 || r == nr_ - 1) {
               // y is shared: the Eq. 6 terms of both eyes add up; hard if either is.
               const float lambda = r == 0 ? gs.top[c] : gs.bottom[c];
@@ -1180,9 +1199,18 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
     bool past_lo = false, past_hi = false;
     for (int e = 0; e < eyes_; ++e) {
       const GridSignificance& gs = *sig[f * eyes_ + e];
+      const GridSignificance& before = *sig[std::max(0, f - 1) * eyes_ + e];
+      const GridSignificance& after = *sig[std::min(frames_ - 1, f + 1) * eyes_ + e];
       for (int r = 0; r + 1 < nr_; ++r)
         for (int c = 0; c + 1 < nc_; ++c) {
-          if (gs.quad_significance[r * (nc_ - 1) + c] < kSignificant) continue;
+          // Content that is significant in this frame and in its neighbours
+          // in time: a quad that crosses T_s for a frame or two (a door's
+          // edge at 0.51) is noise of the significance, and holding a side
+          // for it holds that side's boundary track through the window
+          // (k_max on the lateral z-edges).
+          const int q = r * (nc_ - 1) + c;
+          if (std::min({gs.quad_significance[q], before.quad_significance[q], after.quad_significance[q]}) < kSignificant)
+            continue;
           for (int k = 0; k < 4; ++k) {
             const int v = (r + (k >> 1)) * nc_ + c + (k & 1);
             const double p = horizontal_ ? u_[x_index(f, e, v)] : u_[y_index(f, v)];
@@ -1245,6 +1273,7 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
 // floating top and bottom rows become straight lines, as the crop's edges
 // are.
 void WarpSolver::level_rows() {
+  if (horizontal_) return;  // every y is eliminated at the source's: already level
   for (int f = 0; f < frames_; ++f)
     for (int r = 0; r < nr_; ++r) {
       double sum = 0;
@@ -1476,6 +1505,7 @@ void WarpSolver::get_mesh(int f, int e, WarpMesh* mesh) const {
       mesh->output[i] = Vec2f{static_cast<float>(mesh->source[i].x * tw / w),
                               static_cast<float>(mesh->source[i].y * th / h)};
     mesh->crop = CropWindow{0, 0, target.width, target.height};
+    blend_from_shown(f, e, mesh);
     return;
   }
   set_regular_source_grid(source, mesh);
@@ -1508,11 +1538,41 @@ void WarpSolver::get_mesh(int f, int e, WarpMesh* mesh) const {
     const float limit = std::max(0.0f, hi - (horizontal_ ? tw : th));
     (horizontal_ ? mesh->crop.x : mesh->crop.y) = std::clamp(off, 0.0f, limit);
   }
+  blend_from_shown(f, e, mesh);
+}
+
+// A switch between a solved window and a linear fallback (either way) would
+// jump the picture from one frame to the next by the whole difference of the
+// two warps (8-15 px per vertex on real clips). The switch is blended
+// instead: the window's frame f shows the last emitted frame moved towards
+// its own mesh by (f + 1) / kSwitchBlendFrames, so the move is spread evenly
+// over the first kSwitchBlendFrames frames. Both ends cover the crop and
+// keep the floating boundaries on the outer side of its edges, and so does
+// every convex combination of them (clarification 3). Not across a scene cut.
+void WarpSolver::blend_from_shown(int f, int e, WarpMesh* mesh) const {
+  if (!has_shown_ || (fallback_ || frames_ == 0) == shown_fallback_ || f >= kSwitchBlendFrames) return;
+  const float t = static_cast<float>(f + 1) / static_cast<float>(kSwitchBlendFrames);
+  const float* shown = &shown_[static_cast<std::size_t>(e) * nv_ * 2];
+  for (int v = 0; v < nv_; ++v) {
+    mesh->output[v].x = shown[2 * v] + (mesh->output[v].x - shown[2 * v]) * t;
+    mesh->output[v].y = shown[2 * v + 1] + (mesh->output[v].y - shown[2 * v + 1]) * t;
+  }
+  float& offset = horizontal_ ? mesh->crop.x : mesh->crop.y;
+  offset = shown_crop_[e] + (offset - shown_crop_[e]) * t;
 }
 
 void WarpSolver::advance(int count) {
   count = std::clamp(count, 0, frames_);
   if (count == 0) return;
+  // The last emitted frame as shown (blend_from_shown()).
+  for (int e = 0; e < eyes_; ++e) {
+    get_mesh(count - 1, e, &scratch_mesh_);
+    float* shown = &shown_[static_cast<std::size_t>(e) * nv_ * 2];
+    for (int v = 0; v < nv_; ++v) shown[2 * v] = scratch_mesh_.output[v].x, shown[2 * v + 1] = scratch_mesh_.output[v].y;
+    shown_crop_[e] = horizontal_ ? scratch_mesh_.crop.x : scratch_mesh_.crop.y;
+  }
+  has_shown_ = true;
+  shown_fallback_ = fallback_ || frames_ == 0;
   // Representative edges carried to the next window (see assemble()).
   prev_count_ = fallback_ ? 0 : object_count_;
   prev_shift_ = count;

@@ -71,25 +71,22 @@ struct WarpSolverSettings {
   // ones, kHardBoundary or lambda >= 1e8, stay eliminated; the 1e8 test is on
   // the unscaled lambda). Units: Eq. 8's lambda tends to 1 far from content
   // and Eq. 6 charges it once per boundary vertex for that vertex's whole
-  // displacement (px^2); Eq. 2 charges w in [0.1, 1] per edge for the change
-  // of that edge (px^2). Floating a boundary vertex by d spreads over the
-  // ~cols edges of its row (~d/cols each), so the interior resists it with a
-  // stiffness of only k ~ w alpha / cols (~1.6e-3 for a w = 0.1 background at
-  // 32 columns; measured 1.0e-3) against lambda ~ 1.1 for Eq. 6: at beta = 1
-  // the boundary floats ~0.2 px and the method is "fixed". The far boundary
-  // takes the share f ~ k / (k + beta lambda) of the width change; 4e-4 gives
-  // f ~ 0.7 (~112 px of 160 for 640->480 with content at the other edge) and
-  // the salient object keeps its aspect within 1.7% (the test's bound is 2%;
-  // 1e-3 floats less and squeezes it ~3%). Smaller beta floats more, but
-  // content arriving at a far-floated edge then forces a retraction that
-  // folds the corner quads (a linear fallback, random scene seed 4). Near
-  // content lambda(d) grows fast (185 at d = 20 px, 4e5 at 10 px), so those
-  // vertices still hold; content further away is kept in the crop by an
-  // active set (docs/SOLVER.md). Dimensionless and resolution-free (both terms are px^2), but
-  // k scales with 1/cols of the floating axis: tuned for the grid of
-  // ALGORITHM.md (about 32 x 18 cells). docs/SOLVER.md, "Boundary weight
-  // scale (beta)", has the measurements.
-  double boundary_weight_scale = 4e-4;
+  // displacement (px^2); Eq. 2 charges w alpha in [0.05, 0.5] per edge for
+  // the change of that edge (px^2), and with the unshrunk axis held at the
+  // source's scale (clarification 11) every quad that is squeezed pays for
+  // it. Floating a side out by d costs beta lambda d^2 per vertex of the
+  // side; squeezing the interior by the same d costs roughly w alpha
+  // (d ch / W)^2 per vertical edge. At 1e-4 a side far from significant
+  // content floats most of the width cut (a corridor shot with a person in
+  // the middle: the sides go out by 75-150 px of 160 at 640 -> 480), and
+  // near content lambda(d) grows fast (185 at d = 20 px, 4e5 at 10 px), so
+  // those vertices hold; content that still reaches the crop's edge is held
+  // by an active set (docs/SOLVER.md). Smaller values turn the method into a
+  // crop wherever the significance misses an object (1e-5 cut two parked
+  // cars of a street still); larger ones squeeze the interior, the people in
+  // it too. Dimensionless and resolution-free (both terms are px^2), tuned
+  // for the grid of ALGORITHM.md (about 32 x 18 cells).
+  double boundary_weight_scale = 1e-4;
 };
 
 struct WindowReport {
@@ -224,6 +221,7 @@ class WarpSolver {
   void smooth_and_snap();
   void place_fixed_crops(const GridSignificance* const* sig);
   void make_fallback(const char* reason, WindowReport* report);
+  void blend_from_shown(int f, int e, WarpMesh* mesh) const;
   int object_slot(int32_t id);
   int object_find(int32_t id) const;
 
@@ -246,6 +244,13 @@ class WarpSolver {
   bool has_anchor_ = false;
   int known_frames_ = 0;  // frames of u_ holding a usable warm start
   HugePageVector<double> anchor_x_, anchor_y_;  // eye-major x, then y, of the last emitted frame
+  // The last emitted frame as get_mesh() gave it (output pixels, per eye
+  // x, y per vertex, and the crop offset on the shrunk axis), and whether it
+  // was the linear fallback: a switch is blended from it (blend_from_shown()).
+  static constexpr int kSwitchBlendFrames = 8;
+  HugePageVector<float> shown_, shown_crop_;
+  bool has_shown_ = false, shown_fallback_ = false;
+  WarpMesh scratch_mesh_;
 
   // Stencil (padded index space): for each node the coupling to its +1 (c),
   // +nc (r), +time and (x only) +eye neighbour; diag; linear term b; free mask.

@@ -813,8 +813,10 @@ TEST(Solver, ErrorStopMeasuresTheEmittedFrames) {
         solver.advance(s.stride);
       }
     }
-  // Measured: 96 and 178.
-  EXPECT_LT(total[0] * 4, total[1] * 3) << "emitting the stride " << total[0] << ", every frame " << total[1];
+  // Measured: 94 and 119 (with the unshrunk axis eliminated at the source's
+  // scale and softer floating boundaries; 96 and 178 before: the later
+  // frames' extra accuracy costs less in the easier energy).
+  EXPECT_LT(total[0] * 10, total[1] * 9) << "emitting the stride " << total[0] << ", every frame " << total[1];
 }
 
 // Issue 4's iteration target on the bench's fixture (tests/bench/
@@ -1070,6 +1072,48 @@ TEST(Solver, NoHeapAllocationAfterOpen) {
     const long after = g_allocations.load();
     EXPECT_EQ(after - before, 0);
   }
+}
+
+// A switch to the linear fallback and back is spread over kSwitchBlendFrames
+// (8) frames: no frame moves a vertex, on average, by more than an eighth of
+// the difference between the two warps (plus the scene's own motion).
+TEST(Solver, SwitchToAndFromAFallbackIsBlendedOverEightFrames) {
+  const WarpSolverSettings s = default_settings();
+  const int frames = 100;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), frames);
+  clip.sig[50 * 2].degenerate = true;  // windows 24..48 fall back: frames 24-55 are linear
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  WarpMesh linear;
+  linear.allocate(32, 18);
+  make_baseline_mesh(Method::kLinear, Size{640, 360}, Size{480, 360}, &linear);
+  std::vector<std::vector<Vec2f>> shown(frames);
+  WarpMesh mesh;
+  const auto reps = run_clip(solver, s, clip, frames, [&](int frame, WarpSolver& sv, int f) {
+    sv.get_mesh(f, 0, &mesh);
+    expect_covered_and_unfolded(mesh, s.target_width, s.target_height);
+    shown[frame] = mesh.output;
+  });
+  int fallbacks = 0;
+  for (const WindowReport& r : reps) fallbacks += r.fallback ? 1 : 0;
+  ASSERT_GT(fallbacks, 0);
+  auto mean_move = [&](const std::vector<Vec2f>& a, const std::vector<Vec2f>& b) {
+    double sum = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) sum += std::hypot(double(a[i].x) - b[i].x, double(a[i].y) - b[i].y);
+    return sum / a.size();
+  };
+  // The two warps differ clearly where the switch into the fallback happens.
+  // Out of it the solved warp starts from the linear frame it is anchored to
+  // and leaves it gradually (the warm start is the linear one).
+  const double into = mean_move(shown[23], linear.output), out_of = mean_move(linear.output, shown[64]);
+  EXPECT_GT(into, 20.0);
+  EXPECT_GT(out_of, 0.5);
+  double worst = 0;
+  for (int f = 1; f < frames; ++f) worst = std::max(worst, mean_move(shown[f - 1], shown[f]));
+  EXPECT_LE(worst, std::max(into, out_of) / 8 + 0.5);
+  // Linear once the blend has run its course, and the solved warp again after.
+  EXPECT_LT(mean_move(shown[40], linear.output), 1e-4);
+  EXPECT_GT(mean_move(shown[70], linear.output), 1.0);
 }
 
 }  // namespace

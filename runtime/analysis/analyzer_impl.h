@@ -14,7 +14,7 @@ namespace sr {
 
 struct SignificanceAnalyzer::Impl {
   static constexpr int kColourBins = 1024;      // 4 luma x 16 x 16 chroma levels
-  static constexpr int kEllipseSamples = 256;   // boundary points for distances
+  static constexpr int kMotionSpan = 4;          // frames the motion cue looks back (motion_cue)
   // Clarification 10: the "most salient" end of the spread that tells a
   // uniform frame (significance.h, uniform_spread).
   static constexpr double kUniformTopQuantile = 0.995;
@@ -35,6 +35,8 @@ struct SignificanceAnalyzer::Impl {
     analysis::Plane8 y, u, v;          // analysis resolution
     analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features
     analysis::Plane8 coarse, prev_coarse;
+    // The last kMotionSpan coarse frames of the scene (a ring, motion_cue).
+    std::array<analysis::Plane8, kMotionSpan> past;
     analysis::PlaneF colour, motion_c, depth_c, cue_a, cue_b, saliency, significance;  // cue_a, cue_b: depth, motion upscaled
     HugePageVector<int32_t> ids;          // object id per analysis pixel
     Ellipse ellipse;
@@ -45,10 +47,18 @@ struct SignificanceAnalyzer::Impl {
   analysis::PlaneF tmpf, tmpf2, tmpc, tmpc2;
   bool have_prev = false;
   float gx = 0, gy = 0;  // camera motion, coarse px
+  // Motion over several frames (motion_cue): the ring of past coarse frames
+  // (Eye::past), each with the camera motion that led to it; past_head is the
+  // slot written next, past_count how many hold frames of this scene.
+  std::array<float, kMotionSpan> past_gx{}, past_gy{};
+  int past_head = 0, past_count = 0;
 
   analysis::GlobalMotion motion;
   analysis::DisparityMatcher matcher;
   analysis::PlaneF disp_c, conf_c, ones_c, disp_c_right, disp_a;
+  // The depth cue's local plane fit: the weighted moments and their box means.
+  static constexpr int kFitMoments = 9;
+  std::array<analysis::PlaneF, kFitMoments> fit_in, fit_mean;
   HugePageVector<uint32_t> hist_n, hist_y, hist_u, hist_v;
   HugePageVector<int32_t> occupied;
   HugePageVector<float> bin_contrast;
@@ -65,13 +75,19 @@ struct SignificanceAnalyzer::Impl {
   HugePageVector<AnalysisObject> objects;
   int object_count = 0;
 
+  // What viewers watch, per quad and eye (quad_objects): the share of the
+  // quad covered by something moving against the camera, held through time
+  // (watch_hold per frame), so a person who stops for a moment stays.
+  HugePageVector<float> quad_watch[2];
+  HugePageVector<float> watch_now;  // scratch: this frame's level before the dilation
+  bool with_motion_now = false;  // this frame has a motion cue (not a scene's first)
   HugePageVector<uint8_t> protect_mask;  // analysis pixels, 1 = marked by the user
   bool any_protect = false;
 
-  // Grid: analysis pixel ranges of quads; ellipse unit circle.
+  // Grid: analysis pixel ranges of quads.
   HugePageVector<int32_t> qx0, qx1, qy0, qy1;
   HugePageVector<int32_t> quad_count, touched;
-  std::array<double, kEllipseSamples> circle_c{}, circle_s{};
+  HugePageVector<int32_t> pixel_quad_col, pixel_quad_row;  // analysis x -> quad column, y -> quad row
 
   bool prepared = false;  // prepare() ran since the last analyze_prepared()
   int64_t last_frame = -1;
@@ -84,13 +100,14 @@ struct SignificanceAnalyzer::Impl {
                           AnalysisFrameStats* stats);
   void prepare_eye(const Image420& img, Eye& e);
   void colour_cue(Eye& e);
-  void motion_cue(Eye& e);
+  void motion_cue(Eye& e, const analysis::Plane8& past, float mx, float my);
   void depth_cue(const analysis::PlaneF& disp, const analysis::PlaneF& conf, Eye& e);
   void combine_saliency(Eye& e, bool with_depth, bool with_motion);
   void object_significance();
   void significant_content(Eye& e);
   void boundary_weights(const Eye& e, GridSignificance* out) const;
   void quad_objects(const Eye& e, int eye_index, GridSignificance* out);
+  void update_watch(const Eye& e, int eye_index);
 };
 
 }  // namespace sr

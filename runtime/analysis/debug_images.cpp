@@ -147,6 +147,22 @@ Status SignificanceAnalyzer::write_debug_images(const std::string& dir, int64_t 
         sal.at(x, y) = Rgb{v, v, v};
       }
     SR_RETURN_IF_ERROR(write_png(sal, base + "saliency.png"));
+    // 1b. Each cue alone, grey levels (analysis size): colour contrast, depth
+    // contrast and motion (the last two upscaled from the coarse level;
+    // black where the cue is absent: mono, or a scene's first frame).
+    const struct {
+      const analysis::PlaneF* plane;
+      const char* name;
+    } cues[] = {{&E.colour, "cue_colour.png"}, {&E.cue_a, "cue_depth.png"}, {&E.cue_b, "cue_motion.png"}};
+    for (const auto& cue : cues) {
+      Canvas img(W, H);
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          const uint8_t v = u8(255.0 * cue.plane->px[src(x, y)]);
+          img.at(x, y) = Rgb{v, v, v};
+        }
+      SR_RETURN_IF_ERROR(write_png(img, base + cue.name));
+    }
 
     // 2. Volumetric objects: one colour per id, dark borders between them.
     Canvas seg(W, H);

@@ -59,7 +59,7 @@ double boundary_weight(double d, double c, double kappa) {
   return std::pow(c + r, r);
 }
 
-void enhance_significance(const double* s, const double* volume, int n, float* w) {
+void enhance_significance(const double* s, const double* volume, int n, float* w, double reference) {
   if (n <= 0) return;
   double vsum = 0;
   for (int i = 0; i < n; ++i) vsum += volume[i];
@@ -71,12 +71,13 @@ void enhance_significance(const double* s, const double* volume, int n, float* w
     const double omega = volume[i] > 0 ? s[i] * vbar / volume[i] : s[i];
     omega_min = std::min(omega_min, omega);
   }
+  const double s_top = std::max(s_max, reference);
   for (int i = 0; i < n; ++i) {
     double v = 0.1;
     // A tolerance of rounding: with one object (or all alike) Omega_min
     // equals s up to the last bit, and nothing stands out.
     const double eps = 1e-9 * std::max(1.0, std::fabs(s_max));
-    if (s[i] > omega_min + eps && s_max > omega_min + eps) v = (s[i] - omega_min) / (s_max - omega_min);
+    if (s[i] > omega_min + eps && s_max > omega_min + eps) v = (s[i] - omega_min) / (s_top - omega_min);
     w[i] = static_cast<float>(std::clamp(v, 0.1, 1.0));
   }
 }
@@ -103,6 +104,8 @@ Status SignificanceAnalyzer::open(const AnalysisSettings& settings) {
 
 void SignificanceAnalyzer::begin_scene() {
   impl_->have_prev = false;
+  impl_->past_count = 0;
+  for (auto& q : impl_->quad_watch) std::fill(q.begin(), q.end(), 0.0f);
   impl_->segmenter.reset();
 }
 
@@ -172,10 +175,15 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
     return invalid_argument("analysis: analysis_long_side must be between 32 and 4096");
   if (!(s.frame_rate > 0) || !std::isfinite(s.frame_rate)) return invalid_argument("analysis: frame rate must be positive");
   if (!(s.colour_weight >= 0 && s.depth_weight >= 0 && s.motion_weight >= 0) ||
+      !(s.colour_weight <= 1 && s.depth_weight <= 1 && s.motion_weight <= 1) ||
       !(s.colour_weight + s.depth_weight + s.motion_weight > 0))
-    return invalid_argument("analysis: cue weights must be non-negative, not all zero");
+    return invalid_argument("analysis: cue weights must be in [0, 1], not all zero");
   if (!(s.significance_memory >= 0 && s.significance_memory < 1))
     return invalid_argument("analysis: significance_memory must be in [0, 1)");
+  if (!(s.significance_reference >= 0 && s.significance_reference <= 1))
+    return invalid_argument("analysis: significance_reference must be in [0, 1]");
+  if (!(s.watch_spread >= 0 && s.watch_spread <= 1)) return invalid_argument("analysis: watch_spread must be in [0, 1]");
+  if (!(s.watch_hold >= 0 && s.watch_hold < 1)) return invalid_argument("analysis: watch_hold must be in [0, 1)");
   if (!(s.boundary_c > 1) || !(s.boundary_kappa > 0)) return invalid_argument("analysis: Eq. 8 needs c > 1, kappa > 0");
   eyes = s.eyes;
   dw = g.source_width, dh = g.source_height;
@@ -213,6 +221,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
     E.y.allocate(w, h), E.u.allocate(w, h), E.v.allocate(w, h);
     E.fy.allocate(w, h), E.fu.allocate(w, h), E.fv.allocate(w, h), E.fs.allocate(w, h);
     E.coarse.allocate(on ? cw : 0, on ? ch : 0), E.prev_coarse.allocate(on ? cw : 0, on ? ch : 0);
+    for (analysis::Plane8& p : E.past) p.allocate(on ? cw : 0, on ? ch : 0);
     E.colour.allocate(w, h), E.cue_a.allocate(w, h), E.cue_b.allocate(w, h), E.saliency.allocate(w, h), E.significance.allocate(w, h, 0.1f);
     E.motion_c.allocate(on ? cw : 0, on ? ch : 0), E.depth_c.allocate(on ? cw : 0, on ? ch : 0);
     E.ids.assign(on ? n : 0, 0);
@@ -223,6 +232,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   tmpf.allocate(aw, ah), tmpf2.allocate(aw, ah), tmpc.allocate(cw, ch), tmpc2.allocate(cw, ch);
   motion.open(cw, ch, std::max(1, static_cast<int>(std::lround(s.motion_range * ch / 2.0))));
   matcher.open(cw, ch, std::max(2, static_cast<int>(std::lround(s.disparity_range * cw))), 3);
+  for (int k = 0; k < kFitMoments; ++k) fit_in[k].allocate(cw, ch), fit_mean[k].allocate(cw, ch);
   disp_c.allocate(cw, ch), conf_c.allocate(cw, ch), ones_c.allocate(cw, ch, 1.0f), disp_c_right.allocate(cw, ch), disp_a.allocate(aw, ah);
   hist_n.assign(kColourBins, 0), hist_y.assign(kColourBins, 0), hist_u.assign(kColourBins, 0),
       hist_v.assign(kColourBins, 0);
@@ -245,6 +255,8 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   objects.assign(comps, AnalysisObject{});
   object_count = 0;
   protect_mask.assign(n, 0);
+  for (int e = 0; e < 2; ++e) quad_watch[e].assign(e < eyes ? g.quad_count() : 0, 0.0f);
+  watch_now.assign(g.quad_count(), 0.0f);
 
   // Quads -> analysis pixels whose centres fall inside (at least one).
   qx0.assign(g.cols, 0), qx1.assign(g.cols, 0), qy0.assign(g.rows, 0), qy1.assign(g.rows, 0);
@@ -262,12 +274,16 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
           &qy1[r]);
   quad_count.assign(comps, 0);
   touched.assign(static_cast<std::size_t>(n) + 1, 0);
-  for (int k = 0; k < kEllipseSamples; ++k) {
-    const double t = 2.0 * 3.14159265358979323846 * k / kEllipseSamples;
-    circle_c[k] = std::cos(t), circle_s[k] = std::sin(t);
-  }
+  // Each analysis pixel's quad: the quad whose pixel range holds it (the
+  // ranges tile the row; at a rounding overlap the later quad wins).
+  pixel_quad_col.assign(aw, 0), pixel_quad_row.assign(ah, 0);
+  for (int c = 0; c < g.cols; ++c)
+    for (int x = qx0[c]; x < qx1[c]; ++x) pixel_quad_col[x] = c;
+  for (int r = 0; r < g.rows; ++r)
+    for (int y = qy0[r]; y < qy1[r]; ++y) pixel_quad_row[y] = r;
   for (int e = 0; e < 2; ++e) last_grid[e].allocate(g);
   have_prev = false;
+  past_count = 0;
   opened = true;
   return Status::ok();
 }
@@ -346,12 +362,16 @@ void SignificanceAnalyzer::Impl::colour_cue(Eye& e) {
 
 // Motion cue: what is left after compensating the camera motion (the global
 // translation), so a pan does not make everything salient: the absolute
-// difference to the previous frame sampled at p - g (bilinear), averaged
-// over 5x5 coarse pixels, relative to a noise floor.
-void SignificanceAnalyzer::Impl::motion_cue(Eye& e) {
+// difference to a past frame of the scene sampled at p - g (bilinear), g the
+// camera's motion since, averaged over 5x5 coarse pixels, relative to a
+// noise floor. The past frame is the oldest of the last kMotionSpan (4): a
+// person walking at a distance moves a fraction of a coarse pixel per frame,
+// and against the previous frame alone the difference stayed under the
+// noise floor, so the one thing in a static shot that moves read as still.
+void SignificanceAnalyzer::Impl::motion_cue(Eye& e, const analysis::Plane8& past, float mx, float my) {
   const int w = cw, h = ch;
-  const float fx = std::floor(gx), fy = std::floor(gy);
-  const float tx = gx - fx, ty = gy - fy;
+  const float fx = std::floor(mx), fy = std::floor(my);
+  const float tx = mx - fx, ty = my - fy;
   const int ix = static_cast<int>(fx), iy = static_cast<int>(fy);
   for (int y = 0; y < h; ++y) {
     float* o = tmpc.row(y);
@@ -361,8 +381,8 @@ void SignificanceAnalyzer::Impl::motion_cue(Eye& e) {
         o[x] = 0;
         continue;
       }
-      const uint8_t* a = e.prev_coarse.row(py);
-      const uint8_t* b = e.prev_coarse.row(py + 1);
+      const uint8_t* a = past.row(py);
+      const uint8_t* b = past.row(py + 1);
       // Sample at (px + 1 - tx, py + 1 - ty).
       const float wx = 1.0f - tx, wy = 1.0f - ty;
       const float top = a[px] + (a[px + 1] - a[px]) * wx;
@@ -379,25 +399,75 @@ void SignificanceAnalyzer::Impl::motion_cue(Eye& e) {
   for (int i = 0; i < w * h; ++i) e.motion_c.px[i] = std::clamp((e.motion_c.px[i] - 3.0f) / (scale - 3.0f), 0.0f, 1.0f);
 }
 
-// Depth cue: nearer is more salient. The disparity relative to the frame's
-// far level (30th percentile), over the frame's disparity spread, with a
-// floor of 1.5 coarse pixels so a flat scene's matching noise stays dim.
-// Unreliable matches (flat cost curve) count as far.
+// Depth cue: what stands out in depth from its surroundings, not raw
+// nearness (clarification 12). A floor, a table top or a side wall is near at
+// one end and far at the other, but locally it is a plane: it stands out
+// from nothing. So the disparity is compared with the plane fitted to it
+// around each pixel (a weighted least-squares fit over a (2R+1)^2 window,
+// R = an eighth of the coarse width, weights = the match's reliability), and
+// only what lies nearer than that plane counts. The fit stays right at the
+// frame's edges, where a plain local mean would not: the window there sees
+// only the farther side of a receding floor and made the floor at the bottom
+// edge the most salient thing in the frame. The excess is taken relative to
+// the frame's 99.5th percentile of it, at least 1 coarse pixel, so matching
+// noise on a flat scene stays dim. Unreliable matches (flat cost curve) count
+// as far.
 void SignificanceAnalyzer::Impl::depth_cue(const PlaneF& disp, const PlaneF& conf, Eye& e) {
   const int count = cw * ch;
-  const float R = static_cast<float>(matcher.range());
-  for (int i = 0; i < count; ++i) tmpc.px[i] = (disp.px[i] + R) / (2 * R);  // -> [0, 1]
-  // Both quantiles from one histogram.
-  const double q[2] = {0.30, 0.995};
-  float p[2];
-  analysis::histogram_quantiles(tmpc.px.data(), count, q, 2, value_hist.data(), p);
-  const float lo = p[0] * 2 * R - R;
-  const float hi = p[1] * 2 * R - R;
-  const float spread = std::max(hi - lo, 1.5f);
-  for (int i = 0; i < count; ++i) {
-    const float c = std::clamp(conf.px[i] * 4.0f, 0.0f, 1.0f);
-    tmpc.px[i] = std::clamp((disp.px[i] - lo) / spread, 0.0f, 1.0f) * c;
+  const int radius = std::max(3, cw / 8);
+  const float inv_w = 1.0f / static_cast<float>(cw);
+  // Weighted moments: 1, x, y, xx, yy, xy, d, xd, yd (coordinates in coarse
+  // widths, so the squares stay near 1 in float).
+  for (int y = 0; y < ch; ++y)
+    for (int x = 0; x < cw; ++x) {
+      const int i = y * cw + x;
+      const float wgt = std::clamp(conf.px[i] * 4.0f, 0.0f, 1.0f) + 1e-3f;
+      const float fx = (x + 0.5f) * inv_w, fy = (y + 0.5f) * inv_w, d = disp.px[i];
+      fit_in[0].px[i] = wgt;
+      fit_in[1].px[i] = wgt * fx;
+      fit_in[2].px[i] = wgt * fy;
+      fit_in[3].px[i] = wgt * fx * fx;
+      fit_in[4].px[i] = wgt * fy * fy;
+      fit_in[5].px[i] = wgt * fx * fy;
+      fit_in[6].px[i] = wgt * d;
+      fit_in[7].px[i] = wgt * fx * d;
+      fit_in[8].px[i] = wgt * fy * d;
+    }
+  for (int k = 0; k < kFitMoments; ++k) analysis::box_mean(fit_in[k], radius, &tmpc2, &fit_mean[k]);
+  float top = 0;
+  for (int y = 0; y < ch; ++y)
+    for (int x = 0; x < cw; ++x) {
+      const int i = y * cw + x;
+      const float m = fit_mean[0].px[i];
+      const float inv = 1.0f / m;
+      const float mx = fit_mean[1].px[i] * inv, my = fit_mean[2].px[i] * inv;
+      const float vxx = fit_mean[3].px[i] * inv - mx * mx, vyy = fit_mean[4].px[i] * inv - my * my;
+      const float vxy = fit_mean[5].px[i] * inv - mx * my;
+      const float md = fit_mean[6].px[i] * inv;
+      const float cxd = fit_mean[7].px[i] * inv - mx * md, cyd = fit_mean[8].px[i] * inv - my * md;
+      const float det = vxx * vyy - vxy * vxy;
+      float bx = 0, by = 0;
+      if (det > 1e-8f) {
+        bx = (vyy * cxd - vxy * cyd) / det;
+        by = (vxx * cyd - vxy * cxd) / det;
+      }
+      const float fx = (x + 0.5f) * inv_w, fy = (y + 0.5f) * inv_w;
+      const float plane = md + bx * (fx - mx) + by * (fy - my);
+      const float excess = std::max(0.0f, disp.px[i] - plane) * std::clamp(conf.px[i] * 4.0f, 0.0f, 1.0f);
+      tmpc.px[i] = excess;
+      top = std::max(top, excess);
+    }
+  // The 99.5th percentile through the [0, 1] histogram of excess / top.
+  float p995 = 0;
+  if (top > 0) {
+    const float inv_top = 1.0f / top;
+    for (int i = 0; i < count; ++i) fit_in[0].px[i] = tmpc.px[i] * inv_top;
+    const double q = 0.995;
+    analysis::histogram_quantiles(fit_in[0].px.data(), count, &q, 1, value_hist.data(), &p995);
+    p995 *= top;
   }
+  const float scale = 1.0f / std::max(p995, 1.0f);
+  for (int i = 0; i < count; ++i) tmpc.px[i] = std::min(1.0f, tmpc.px[i] * scale);
   analysis::box_mean(tmpc, 1, &tmpc2, &e.depth_c);
 }
 
@@ -405,25 +475,19 @@ void SignificanceAnalyzer::Impl::combine_saliency(Eye& e, bool with_depth, bool 
   const float wc = static_cast<float>(s.colour_weight);
   const float wd = with_depth ? static_cast<float>(s.depth_weight) : 0.0f;
   const float wm = with_motion ? static_cast<float>(s.motion_weight) : 0.0f;
-  const float total = wc + wd + wm;
   float* S = e.saliency.px.data();
-  const float inv = total > 0 ? 1.0f / total : 0.0f;
-  // One pass: per pixel ((wc C + wd D) + wm M) x inv, clamped: the same
-  // float operations in the same order as a pass per cue (no contraction:
-  // -ffp-contract=off).
+  // One pass: per pixel 1 - ((1 - wc C)(1 - wd D))(1 - wm M), clamped, in
+  // this order of operations (no contraction: -ffp-contract=off).
   const float* C = e.colour.px.data();
   const float* D = e.cue_a.px.data();
   const float* M = e.cue_b.px.data();
   if (wd > 0) up_coarse.run(e.depth_c, 1.0f, &e.cue_a);
+  else std::fill(e.cue_a.px.begin(), e.cue_a.px.end(), 0.0f);
   if (wm > 0) up_coarse.run(e.motion_c, 1.0f, &e.cue_b);
-  if (wd > 0 && wm > 0) {
-    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wd * D[i] + wm * M[i]) * inv, 0.0f, 1.0f);
-  } else if (wd > 0) {
-    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wd * D[i]) * inv, 0.0f, 1.0f);
-  } else if (wm > 0) {
-    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i] + wm * M[i]) * inv, 0.0f, 1.0f);
-  } else {
-    for (int i = 0; i < n; ++i) S[i] = std::clamp((wc * C[i]) * inv, 0.0f, 1.0f);
+  else std::fill(e.cue_b.px.begin(), e.cue_b.px.end(), 0.0f);
+  for (int i = 0; i < n; ++i) {
+    const float keep = ((1.0f - wc * C[i]) * (1.0f - wd * D[i])) * (1.0f - wm * M[i]);
+    S[i] = std::clamp(1.0f - keep, 0.0f, 1.0f);
   }
   if (any_protect)
     for (int i = 0; i < n; ++i)
@@ -467,7 +531,7 @@ void SignificanceAnalyzer::Impl::object_significance() {
     mean_sal[c] = vol[c] > 0 ? sal_sum[c] / vol[c] : 0.0;
     volume[c] = cnt;
   }
-  enhance_significance(mean_sal.data(), volume.data(), M, w.data());
+  enhance_significance(mean_sal.data(), volume.data(), M, w.data(), s.significance_reference);
   for (int c = 0; c < M; ++c) {
     AnalysisObject& o = objects[c];
     o.id = segmenter.id(c);
@@ -493,13 +557,15 @@ void SignificanceAnalyzer::Impl::significant_content(Eye& e) {
   std::fill(e.col_min.begin(), e.col_min.end(), -1);
   std::fill(e.col_max.begin(), e.col_max.end(), -1);
   double sw = 0, sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0;
+  const float* watch = quad_watch[&e - eye].data();
   for (int y = 0; y < ah; ++y) {
     const double py = (y + 0.5) * ay_to_display;
+    const float* watch_row = watch + pixel_quad_row[y] * s.grid.cols;
     double rw = 0, rx = 0, rxx = 0;  // per row first: a fixed summation order
     for (int x = 0; x < aw; ++x) {
       const int i = y * aw + x;
       const bool marked = any_protect && protect_mask[i];
-      const float v = marked ? 1.0f : w[lab[i]];
+      const float v = marked ? 1.0f : std::max(w[lab[i]], std::min(watch_row[pixel_quad_col[x]], 1.0f));
       sig[i] = v;
       e.ids[i] = segmenter.id(lab[i]);
       if (v > ts || marked) {
@@ -537,29 +603,22 @@ void SignificanceAnalyzer::Impl::significant_content(Eye& e) {
 }
 
 // Eq. 8 for the boundary pair on the shrunk axis; the other pair is fixed
-// (kHardBoundary), as the solver fixes it (Section III-B).
+// (kHardBoundary), as the solver fixes it (Section III-B). d is the distance
+// from the boundary vertex to the nearest significant content (w > T_s, or
+// marked), not to Eq. 7's ellipse, and no vertex is hard for lying inside
+// the ellipse: the weighted-PCA ellipse of every pixel above 0.2 spans most
+// of a real frame (its 2-sigma extent reaches the sides whenever something
+// significant sits on each half), so the paper's rule made a quarter to
+// three quarters of the side vertices hard and the boundaries did not float
+// at all; the width cut then came out of the interior, people included.
+// lambda(d) still grows without bound as content nears the side (4e5 at
+// 10 px), and the solver's content clamp keeps significant content inside.
 void SignificanceAnalyzer::Impl::boundary_weights(const Eye& e, GridSignificance* out) const {
   const GridSpec& g = s.grid;
   const double kx = 640.0 / dw, ky = 360.0 / dh;  // clarification 1: distances at 640x360
-  double ex[kEllipseSamples], ey[kEllipseSamples];
-  const Ellipse& el = e.ellipse;
-  if (el.valid) {
-    const double ca = std::cos(el.angle), sa = std::sin(el.angle);
-    for (int k = 0; k < kEllipseSamples; ++k) {
-      const double u = el.major * circle_c[k], v = el.minor * circle_s[k];
-      ex[k] = (el.cx + u * ca - v * sa) * kx;
-      ey[k] = (el.cy + u * sa + v * ca) * ky;
-    }
-  }
   auto weight_at = [&](double vx, double vy, int side) -> float {
-    if (el.valid && el.contains(vx, vy)) return kHardBoundary;
     const double px = vx * kx, py = vy * ky;
     double d2 = std::numeric_limits<double>::infinity();
-    if (el.valid)
-      for (int k = 0; k < kEllipseSamples; ++k) {
-        const double dx = ex[k] - px, dy = ey[k] - py;
-        d2 = std::min(d2, dx * dx + dy * dy);
-      }
     // Significant objects: the nearest significant pixel of each row (left
     // and right sides) or column (top and bottom) is the nearest of that row.
     if (side < 2) {
@@ -624,10 +683,60 @@ void SignificanceAnalyzer::Impl::quad_objects(const Eye& e, int eye_index, GridS
       const int q = r * g.cols + c;
       out->quad_object[q] = best >= 0 ? segmenter.id(best) : -1;
       float sig = best >= 0 ? w[best] : 0.1f;
-      if (2 * marked >= total && marked > 0) sig = 1.0f;
+      // Watched (update_watch()) or marked quads above the object's own
+      // significance form one object of their own: left in the region that
+      // covers them (the floor around a small person), their edges would be
+      // held by Eq. 2 to that region's representative edge, squeezed with it.
+      const float watch = std::min(quad_watch[eye_index][q], 1.0f);
+      const float raised = 2 * marked >= total && marked > 0 ? 1.0f : watch;
+      if (raised > sig && raised > static_cast<float>(s.significant_threshold)) {
+        out->quad_object[q] = kWatchedObjectId;
+        sig = raised;
+      }
       out->quad_significance[q] = sig;
     }
   (void)e;
+}
+
+// Clarification 12: what moves against the camera is watched, whatever the
+// segmentation made of it (a small person far away merges into the floor's
+// region, whose mean saliency is the floor's). Per quad: the mean motion cue
+// over its pixels, doubled (a quad half covered by motion counts fully),
+// held through time: the level decays by watch_hold per frame once the
+// motion stops. Enters the quad's significance (quad_objects) and the
+// significant content the boundaries keep clear of (significant_content).
+void SignificanceAnalyzer::Impl::update_watch(const Eye& e, int eye_index) {
+  const GridSpec& g = s.grid;
+  const float hold = static_cast<float>(s.watch_hold);
+  for (int r = 0; r < g.rows; ++r)
+    for (int c = 0; c < g.cols; ++c) {
+      float moving = 0;
+      int total = 0;
+      if (with_motion_now)
+        for (int y = qy0[r]; y < qy1[r]; ++y) {
+          const float* m = e.cue_b.px.data() + y * aw;
+          for (int x = qx0[c]; x < qx1[c]; ++x) moving += m[x];
+        }
+      for (int y = qy0[r]; y < qy1[r]; ++y) total += qx1[c] - qx0[c];
+      watch_now[r * g.cols + c] = std::min(1.0f, 2.0f * moving / static_cast<float>(total));
+    }
+  // Dilated by one quad (the neighbours at watch_spread of the centre's
+  // level): motion marks the parts of a person that move most (the torso of
+  // a walker, the arms of someone reading), and the rest of the person lies
+  // next to them.
+  const float spread = static_cast<float>(s.watch_spread);
+  for (int r = 0; r < g.rows; ++r)
+    for (int c = 0; c < g.cols; ++c) {
+      float now = watch_now[r * g.cols + c];
+      for (int dr = -1; dr <= 1; ++dr)
+        for (int dc = -1; dc <= 1; ++dc) {
+          const int rr = r + dr, cc = c + dc;
+          if ((dr == 0 && dc == 0) || rr < 0 || cc < 0 || rr >= g.rows || cc >= g.cols) continue;
+          now = std::max(now, spread * watch_now[rr * g.cols + cc]);
+        }
+      float& watch = quad_watch[eye_index][r * g.cols + c];
+      watch = std::max(now, watch * hold);
+    }
 }
 
 // The eyes' planes at the analysis size (prepare_eye writes y, u, v, the
@@ -682,8 +791,18 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
 
   // Camera motion from the left eye (both eyes share the camera).
   const bool with_motion = have_prev;
+  with_motion_now = with_motion;
   gx = gy = 0;
   if (have_prev) motion.estimate(eye[0].coarse, eye[0].prev_coarse, &gx, &gy);
+  // The camera's motion since the oldest frame of the ring: this frame's,
+  // plus that of every younger frame in the ring (the oldest frame's own
+  // motion led to it, not away from it). A fixed order of additions.
+  const int oldest = (past_head - past_count + kMotionSpan) % kMotionSpan;
+  float span_gx = gx, span_gy = gy;
+  for (int k = 1; k < past_count; ++k) {
+    const int slot = (oldest + k) % kMotionSpan;
+    span_gx += past_gx[slot], span_gy += past_gy[slot];
+  }
 
   // Disparity (left), and the right eye's through a forward warp.
   const bool with_depth = eyes == 2;
@@ -695,7 +814,7 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
   for (int e = 0; e < eyes; ++e) {
     Eye& E = eye[e];
     colour_cue(E);
-    if (with_motion) motion_cue(E);
+    if (with_motion) motion_cue(E, E.past[oldest], span_gx, span_gy);
     if (with_depth) {
       // The right eye's disparity is the left's warped across, so its
       // reliability was already applied on the left: full confidence here.
@@ -738,6 +857,7 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
   if (static_cast<double>(ts_f) > s.significant_threshold) ts_f = std::nextafter(ts_f, -std::numeric_limits<float>::infinity());
   int64_t filled = 0;
   for (int e = 0; e < eyes; ++e) {
+    update_watch(eye[e], e);
     significant_content(eye[e]);
     const float* sig = eye[e].significance.px.data();
     int32_t cnt = 0;
@@ -772,6 +892,11 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
     last_grid[e].degenerate = o->degenerate;
   }
 
+  for (int e = 0; e < eyes; ++e)
+    std::copy(eye[e].coarse.px.begin(), eye[e].coarse.px.end(), eye[e].past[past_head].px.begin());
+  past_gx[past_head] = gx, past_gy[past_head] = gy;
+  past_head = (past_head + 1) % kMotionSpan;
+  past_count = std::min(past_count + 1, kMotionSpan);
   for (int e = 0; e < eyes; ++e) std::swap(eye[e].coarse.px, eye[e].prev_coarse.px);
   have_prev = true;
   last_frame = frame_index;

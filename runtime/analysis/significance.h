@@ -35,6 +35,12 @@ struct ProtectRegion {
 // H > 0 integers). Errors are one line naming the option.
 Status parse_protect(const std::string& text, ProtectRegion* out);
 
+// The object id of quads whose significance comes from what viewers watch
+// (motion against the camera, marked regions) rather than from their
+// region's own: one object, the same in both eyes and through a scene.
+// Segment ids are non-negative and smaller.
+constexpr int32_t kWatchedObjectId = 0x7ffffff0;
+
 // Eq. 8 as fixed by ALGORITHM.md clarification 1: the weight of a boundary
 // vertex outside the ellipse at distance d (pixels of the frame scaled to
 // 640x360) from the significant content, lambda(d) = (c + kappa/d)^(kappa/d).
@@ -47,9 +53,12 @@ double boundary_weight(double d, double c = 2.7, double kappa = 60);
 // mean pixel saliency s_i and volume V_i (pixels). The volume-normalised
 // significance is Omega_i = s_i * Vbar / V_i (Vbar: the mean volume), so a
 // large, uniformly dull region (background) has the smallest Omega. Then
-// w_i = (s_i - Omega_min) / (s_max - Omega_min) if s_i > Omega_min, else 0.1;
-// the result is clamped to [0.1, 1]. When s_max <= Omega_min every w_i is 0.1.
-void enhance_significance(const double* mean_saliency, const double* volume, int n, float* w);
+// w_i = (s_i - Omega_min) / (max(s_max, reference) - Omega_min) if s_i >
+// Omega_min, else 0.1 (reference 0 is the paper's Eq. 1; the analysis passes
+// AnalysisSettings::significance_reference); the result is clamped to
+// [0.1, 1]. When s_max <= Omega_min every w_i is 0.1.
+void enhance_significance(const double* mean_saliency, const double* volume, int n, float* w,
+                          double reference = 0);
 
 // The distribution of significant content (Eq. 7): centre, semi-axes along
 // the principal directions (2 sigma: a uniformly filled ellipse is recovered
@@ -72,11 +81,14 @@ struct AnalysisSettings {
   std::vector<ProtectRegion> protect;
   double frame_rate = 30;  // frames per second: frame index -> seconds for protect
 
-  // Saliency cues (docs/ANALYSIS.md): weights of colour contrast, depth
-  // (nearer is more salient) and motion relative to the camera. Renormalised
-  // over the cues available (mono: no depth; first frame of a scene: no
-  // motion).
-  double colour_weight = 0.45, depth_weight = 0.35, motion_weight = 0.20;
+  // Saliency cues (docs/ANALYSIS.md): the strength in [0, 1] of colour
+  // contrast, depth contrast (nearer than the surrounding surface) and motion
+  // relative to the camera, combined as S = 1 - (1 - wc C)(1 - wd D)(1 - wm M)
+  // (any one cue can make a pixel salient on its own; a cue that is absent,
+  // depth in mono or motion on a scene's first frame, contributes 0).
+  // Colour contrast alone reaches at most 0.4: walls, posters and papers
+  // stand out in colour as much as people do (clarification 12).
+  double colour_weight = 0.4, depth_weight = 0.9, motion_weight = 1.0;
   // Disparity search range, fraction of the eye width (+- either sign).
   double disparity_range = 0.04;
   // Camera motion search range, fraction of the eye height per frame.
@@ -90,6 +102,21 @@ struct AnalysisSettings {
   // Volumetric significance: each object's mean saliency is a running mean
   // over its life with this forgetting factor per frame (0: this frame only).
   double significance_memory = 0.8;
+  // Eq. 1 stretches the objects' mean saliency between Omega_min and the
+  // frame's most salient object, so in a frame with nothing outstanding the
+  // best of the dull (a poster, a sheet of paper) became 1 and outranked
+  // what a viewer watches. The top of the stretch is at least this mean
+  // saliency: an object reaches 1 only when it is salient in absolute terms
+  // (its depth or motion stands out; colour contrast alone is capped at
+  // colour_weight, below it).
+  double significance_reference = 0.9;
+  // Per frame, how much of a quad's "watched" level (motion against the
+  // camera, update_watch) survives when the motion stops: 0.95 holds a
+  // fully watched quad above T_s for 13 frames (about half a second).
+  double watch_hold = 0.95;
+  // The watched level of a quad's 8 neighbours is at least this share of its
+  // own (update_watch: one quad of dilation).
+  double watch_spread = 0.8;
 
   // Eq. 7 / Eq. 8 constants (Section IV defaults).
   double significant_threshold = 0.5;  // T_s
