@@ -237,6 +237,11 @@ void sr_get_output_info(const sr_context* ctx, sr_output_info* info) {
 
 int sr_latency_frames(const sr_context* ctx) { return ctx ? ctx->retargeter.latency_frames() : 0; }
 
+const char* sr_warning(const sr_context* ctx) {
+  if (!ctx || ctx->retargeter.warning().empty()) return nullptr;
+  return ctx->retargeter.warning().c_str();
+}
+
 int sr_send_frame(sr_context* ctx, const sr_picture* left, const sr_picture* right) {
   if (!ctx) return no_context();
   return guarded(&ctx->error, [&] {

@@ -244,6 +244,7 @@ Status run_file_pipeline_throwing(const CommandLine& cl) {
   Context context;
   if (const int code = sr_open(&settings, &context.ctx); code != SR_OK) return from_code(code, sr_open_error());
   sr_context* const ctx = context.ctx;
+  if (const char* w = sr_warning(ctx); w != nullptr && !cl.quiet) warn(w);
   Geometry geometry = output_geometry(ctx);
 
   // --- outputs

@@ -794,4 +794,9 @@ Status Retargeter::pull(const Image420** frame, int64_t* pts) {
   return Status::ok();
 }
 
+const std::string& Retargeter::warning() const {
+  static const std::string kNone;
+  return analyzer_ ? analyzer_->warning() : kNone;
+}
+
 }  // namespace sr

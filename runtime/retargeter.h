@@ -133,6 +133,9 @@ class Retargeter {
 
   Status open(const RetargetSettings& settings);
   const OutputGeometry& output_geometry() const { return geometry_; }
+  // One line when a cue of the analysis is off for want of its data (see
+  // SignificanceAnalyzer::warning()); empty otherwise, and for the baselines.
+  const std::string& warning() const;
   // Commits a frame may wait before pull() returns it.
   // W - 1; with the analysis thread (threads = 2) W + S: the ring holds S
   // more, and a frame may wait for them when the caller feeds before it pulls.

@@ -155,6 +155,11 @@ SR_API void sr_output_size(const sr_context *ctx, int *width, int *height, int *
 SR_API void sr_get_output_info(const sr_context *ctx, sr_output_info *info);
 /* Frames between a send and the receive that returns it. */
 SR_API int sr_latency_frames(const sr_context *ctx);
+/* One line when the context works with less than it could (the warps' people
+ * cue is off because Debian's opencv-data cascades are absent), for the player
+ * to show; NULL when there is nothing to say. Owned by the context, valid
+ * until the next sr_open, sr_change_source or sr_close on it. */
+SR_API const char *sr_warning(const sr_context *ctx);
 SR_API int sr_send_frame(sr_context *ctx, const sr_picture *left, const sr_picture *right);
 /* Without the copy of sr_send_frame: the context's next input eyes, to be
  * written by the caller (right untouched for mono), then committed with

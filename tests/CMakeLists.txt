@@ -24,7 +24,7 @@ foreach(source ${SR_TEST_SOURCES})
   target_link_libraries(${name} PRIVATE sr_test_support sr_runtime sr_sample GTest::gtest GTest::gtest_main)
   # The allocation counter replaces operator new: only in the programs that
   # count (others may replace it themselves).
-  if(name MATCHES "^test_alloc" OR name STREQUAL "test_cascade")
+  if(name MATCHES "^test_alloc" OR name STREQUAL "test_cascade" OR name STREQUAL "test_people_cue")
     target_link_libraries(${name} PRIVATE sr_alloc_hooks)
   endif()
   # The C interface is tested through the shared library a player links.

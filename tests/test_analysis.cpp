@@ -668,4 +668,26 @@ TEST(AnalysisSettingsCheck, RejectsBadSettings) {
 }
 
 }  // namespace
+// Without Debian's face cascades the people cue is off: the analysis still
+// runs, and says so in one line that names the package.
+TEST(AnalysisPeople, MissingCascadesAreAWarningNotAnError) {
+  AnalysisSettings as;
+  as.grid = GridSpec{32, 18, 640, 360};
+  as.stored_width = 640, as.stored_height = 360, as.target_width = 480, as.target_height = 360;
+  as.cascade_dir = "/nonexistent/opencv4";
+  SignificanceAnalyzer an;
+  ASSERT_TRUE(an.open(as).is_ok());
+  EXPECT_NE(an.warning().find("opencv-data"), std::string::npos) << an.warning();
+  EXPECT_EQ(an.warning().find('\n'), std::string::npos);
+  Image420 left, right;
+  left.allocate(640, 360), right.allocate(640, 360);
+  left.fill(90), right.fill(90);
+  GridSignificance g[2];
+  g[0].allocate(as.grid), g[1].allocate(as.grid);
+  EXPECT_TRUE(an.analyze(left, &right, 0, &g[0], &g[1], nullptr).is_ok());
+  as.people_cue = false;
+  ASSERT_TRUE(an.open(as).is_ok());
+  EXPECT_TRUE(an.warning().empty());
+}
+
 }  // namespace sr

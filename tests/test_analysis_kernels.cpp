@@ -4,6 +4,7 @@
 //   BoxDownscaler::run vs BoxDownscaler::run_reference
 //   BilinearUpscaler  vs upscale_bilinear
 //   box_mean          vs box_mean_reference
+//   wide_box_mean     vs wide_box_mean_reference
 //   DisparityMatcher::run vs DisparityMatcher::run_reference
 //   histogram_quantiles vs histogram_quantile_reference
 //   weighted_histogram_quantiles vs histogram_quantile_reference of the expanded values
@@ -210,6 +211,30 @@ TEST(AnalysisKernels, BoxMeanMatchesReference) {
       box_mean(in, r, &tmp, &a);
       box_mean_reference(in, r, &tmp, &b);
       EXPECT_EQ(std::memcmp(a.px.data(), b.px.data(), sizeof(float) * a.px.size()), 0) << sz[0] << "x" << sz[1] << " r " << r;
+    }
+  }
+}
+
+TEST(AnalysisKernels, WideBoxMeanMatchesReference) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> v(-12.0f, 12.0f);
+  const int sizes[][2] = {{160, 90}, {33, 17}, {5, 4}, {1, 1}};
+  for (const auto& sz : sizes) {
+    PlaneF in, a, b;
+    in.allocate(sz[0], sz[1]), a.allocate(sz[0], sz[1]), b.allocate(sz[0], sz[1]);
+    std::vector<int64_t> sat(static_cast<std::size_t>(sz[0] + 1) * (sz[1] + 1));
+    for (auto& x : in.px) x = v(rng);
+    for (int r : {0, 1, 3, 20, 200}) {
+      wide_box_mean(in, r, sat.data(), &a);
+      wide_box_mean_reference(in, r, &b);
+      EXPECT_EQ(std::memcmp(a.px.data(), b.px.data(), sizeof(float) * a.px.size()), 0) << sz[0] << "x" << sz[1] << " r " << r;
+      // And it is a box mean, to the fixed point's resolution.
+      PlaneF tmp, c;
+      tmp.allocate(sz[0], sz[1]), c.allocate(sz[0], sz[1]);
+      if (r <= 20) {
+        box_mean_reference(in, r, &tmp, &c);
+        for (std::size_t i = 0; i < c.px.size(); ++i) EXPECT_NEAR(a.px[i], c.px[i], 1e-4) << i;
+      }
     }
   }
 }

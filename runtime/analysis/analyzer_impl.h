@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "runtime/analysis/kernels.h"
+#include "runtime/analysis/people_cue.h"
 #include "runtime/analysis/segmentation.h"
 #include "runtime/analysis/significance.h"
 #include "runtime/huge_pages.h"
@@ -59,6 +60,7 @@ struct SignificanceAnalyzer::Impl {
   // The depth cue's local plane fit: the weighted moments and their box means.
   static constexpr int kFitMoments = 9;
   std::array<analysis::PlaneF, kFitMoments> fit_in, fit_mean;
+  HugePageVector<int64_t> fit_sat;  // wide_box_mean's summed-area table
   HugePageVector<uint32_t> hist_n, hist_y, hist_u, hist_v;
   HugePageVector<int32_t> occupied;
   HugePageVector<float> bin_contrast;
@@ -78,6 +80,12 @@ struct SignificanceAnalyzer::Impl {
   // What viewers watch, per quad and eye (quad_objects): the share of the
   // quad covered by something moving against the camera, held through time
   // (watch_hold per frame), so a person who stops for a moment stays.
+  // Faces and the bodies below them (people_cue.h), on the left eye at the
+  // analysis size, used for both eyes (the disparity, at most 4 % of the
+  // width, is inside the one-quad dilation of update_watch).
+  analysis::PeopleCue people;
+  analysis::PlaneF people_map;
+  std::string warning;  // one line when a cue is off (the cascades are absent)
   HugePageVector<float> quad_watch[2];
   HugePageVector<float> watch_now;  // scratch: this frame's level before the dilation
   bool with_motion_now = false;  // this frame has a motion cue (not a scene's first)

@@ -148,12 +148,16 @@ Status SignificanceAnalyzer::write_debug_images(const std::string& dir, int64_t 
       }
     SR_RETURN_IF_ERROR(write_png(sal, base + "saliency.png"));
     // 1b. Each cue alone, grey levels (analysis size): colour contrast, depth
-    // contrast and motion (the last two upscaled from the coarse level;
-    // black where the cue is absent: mono, or a scene's first frame).
+    // contrast and motion (upscaled from the coarse level; black where the
+    // cue is absent: mono, or a scene's first frame) and people (the left
+    // eye's faces and bodies, used for both eyes; black without cascades).
     const struct {
       const analysis::PlaneF* plane;
       const char* name;
-    } cues[] = {{&E.colour, "cue_colour.png"}, {&E.cue_a, "cue_depth.png"}, {&E.cue_b, "cue_motion.png"}};
+    } cues[] = {{&E.colour, "cue_colour.png"},
+                {&E.cue_a, "cue_depth.png"},
+                {&E.cue_b, "cue_motion.png"},
+                {&m.people_map, "cue_people.png"}};
     for (const auto& cue : cues) {
       Canvas img(W, H);
       for (int y = 0; y < H; ++y)

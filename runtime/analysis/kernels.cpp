@@ -271,6 +271,58 @@ void box_mean(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
   }
 }
 
+namespace {
+// Rounds half away from zero, as llround does, without the libm call (a
+// third of the kernel's time).
+int64_t to_fixed(float v) {
+  const double scaled = static_cast<double>(v) * (1 << kWideBoxFraction);
+  return static_cast<int64_t>(scaled + (scaled >= 0 ? 0.5 : -0.5));
+}
+float from_fixed_mean(int64_t sum, int count) {
+  return static_cast<float>(static_cast<double>(sum) / (static_cast<double>(count) * (1 << kWideBoxFraction)));
+}
+}  // namespace
+
+void wide_box_mean(const PlaneF& in, int r, int64_t* sat, PlaneF* out) {
+  const int w = in.width, h = in.height, sw = w + 1;
+  std::fill(sat, sat + sw, int64_t{0});
+  for (int y = 0; y < h; ++y) {
+    const float* row = in.row(y);
+    int64_t* above = sat + static_cast<std::size_t>(y) * sw;
+    int64_t* cur = above + sw;
+    cur[0] = 0;
+    int64_t run = 0;
+    for (int x = 0; x < w; ++x) {
+      run += to_fixed(row[x]);
+      cur[x + 1] = above[x + 1] + run;
+    }
+  }
+  for (int y = 0; y < h; ++y) {
+    const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r) + 1;
+    const int64_t* top = sat + static_cast<std::size_t>(y0) * sw;
+    const int64_t* bottom = sat + static_cast<std::size_t>(y1) * sw;
+    float* o = out->row(y);
+    for (int x = 0; x < w; ++x) {
+      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r) + 1;
+      const int64_t sum = bottom[x1] - bottom[x0] - top[x1] + top[x0];
+      o[x] = from_fixed_mean(sum, (x1 - x0) * (y1 - y0));
+    }
+  }
+}
+
+void wide_box_mean_reference(const PlaneF& in, int r, PlaneF* out) {
+  const int w = in.width, h = in.height;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      const int y0 = std::max(0, y - r), y1 = std::min(h - 1, y + r);
+      const int x0 = std::max(0, x - r), x1 = std::min(w - 1, x + r);
+      int64_t sum = 0;
+      for (int yy = y0; yy <= y1; ++yy)
+        for (int xx = x0; xx <= x1; ++xx) sum += to_fixed(in.row(yy)[xx]);
+      out->row(y)[x] = from_fixed_mean(sum, (x1 - x0 + 1) * (y1 - y0 + 1));
+    }
+}
+
 void box_mean_reference(const PlaneF& in, int r, PlaneF* tmp, PlaneF* out) {
   const int w = in.width, h = in.height;
   // Vertical then horizontal, each a sum over the clamped window divided by

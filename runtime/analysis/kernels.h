@@ -71,6 +71,16 @@ void box_mean(const PlaneF& in, int radius, PlaneF* tmp, PlaneF* out);
 // columns of r = 1 and 2 by a fixed-length sum).
 void box_mean_reference(const PlaneF& in, int radius, PlaneF* tmp, PlaneF* out);
 
+// Box mean over a (2r+1)^2 window, edges clamped, for wide windows (the
+// depth cue's plane fit, r ~ 20): O(1) per pixel through a summed-area table
+// of the values in fixed point (kWideBoxFraction fractional bits, |value| <
+// 2^20), whose integer sums are exact, so the result does not depend on the
+// order of the additions. sat: (width + 1) * (height + 1) scratch.
+inline constexpr int kWideBoxFraction = 20;
+void wide_box_mean(const PlaneF& in, int radius, int64_t* sat, PlaneF* out);
+// The same, each window summed directly (the plain version: the same bits).
+void wide_box_mean_reference(const PlaneF& in, int radius, PlaneF* out);
+
 // Quantiles of values in [0, 1] through a histogram of kQuantileBins bins:
 // for each q[k], the upper edge of the first bin whose cumulative count
 // reaches q[k] * count. One pass over the values for all nq quantiles.

@@ -102,7 +102,13 @@ Status SignificanceAnalyzer::open(const AnalysisSettings& settings) {
   return Status::ok();
 }
 
+const std::string& SignificanceAnalyzer::warning() const {
+  static const std::string kNone;
+  return impl_ ? impl_->warning : kNone;
+}
+
 void SignificanceAnalyzer::begin_scene() {
+  impl_->people.reset();
   impl_->have_prev = false;
   impl_->past_count = 0;
   for (auto& q : impl_->quad_watch) std::fill(q.begin(), q.end(), 0.0f);
@@ -233,6 +239,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   motion.open(cw, ch, std::max(1, static_cast<int>(std::lround(s.motion_range * ch / 2.0))));
   matcher.open(cw, ch, std::max(2, static_cast<int>(std::lround(s.disparity_range * cw))), 3);
   for (int k = 0; k < kFitMoments; ++k) fit_in[k].allocate(cw, ch), fit_mean[k].allocate(cw, ch);
+  fit_sat.assign(static_cast<std::size_t>(cw + 1) * (ch + 1), 0);
   disp_c.allocate(cw, ch), conf_c.allocate(cw, ch), ones_c.allocate(cw, ch, 1.0f), disp_c_right.allocate(cw, ch), disp_a.allocate(aw, ah);
   hist_n.assign(kColourBins, 0), hist_y.assign(kColourBins, 0), hist_u.assign(kColourBins, 0),
       hist_v.assign(kColourBins, 0);
@@ -256,6 +263,20 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
   object_count = 0;
   protect_mask.assign(n, 0);
   for (int e = 0; e < 2; ++e) quad_watch[e].assign(e < eyes ? g.quad_count() : 0, 0.0f);
+  people_map.allocate(aw, ah, 0.0f);
+  warning.clear();
+  if (s.people_cue) {
+    analysis::PeopleCueSettings ps;
+    ps.width = aw, ps.height = ah;
+    // Every 6th frame: the cascades see only faces of a quarter of the
+    // frame's height and more at the analysis size, and a close-up stays for
+    // seconds; a confirmation (2 of 3 runs) then takes 0.4 s at 30 fps. The
+    // cue costs about 1.3 ms a frame so.
+    ps.detect_every = 6;
+    ps.cascade_dir = s.cascade_dir;
+    SR_RETURN_IF_ERROR(people.open(ps));
+    if (!people.available()) warning = people.warning();
+  }
   watch_now.assign(g.quad_count(), 0.0f);
 
   // Quads -> analysis pixels whose centres fall inside (at least one).
@@ -433,7 +454,7 @@ void SignificanceAnalyzer::Impl::depth_cue(const PlaneF& disp, const PlaneF& con
       fit_in[7].px[i] = wgt * fx * d;
       fit_in[8].px[i] = wgt * fy * d;
     }
-  for (int k = 0; k < kFitMoments; ++k) analysis::box_mean(fit_in[k], radius, &tmpc2, &fit_mean[k]);
+  for (int k = 0; k < kFitMoments; ++k) analysis::wide_box_mean(fit_in[k], radius, fit_sat.data(), &fit_mean[k]);
   float top = 0;
   for (int y = 0; y < ch; ++y)
     for (int x = 0; x < cw; ++x) {
@@ -698,8 +719,9 @@ void SignificanceAnalyzer::Impl::quad_objects(const Eye& e, int eye_index, GridS
   (void)e;
 }
 
-// Clarification 12: what moves against the camera is watched, whatever the
-// segmentation made of it (a small person far away merges into the floor's
+// Clarification 12: what moves against the camera, and a confirmed face with
+// the body below it (the people cue), is watched, whatever the segmentation
+// made of it (a small person far away merges into the floor's
 // region, whose mean saliency is the floor's). Per quad: the mean motion cue
 // over its pixels, doubled (a quad half covered by motion counts fully),
 // held through time: the level decays by watch_hold per frame once the
@@ -708,17 +730,24 @@ void SignificanceAnalyzer::Impl::quad_objects(const Eye& e, int eye_index, GridS
 void SignificanceAnalyzer::Impl::update_watch(const Eye& e, int eye_index) {
   const GridSpec& g = s.grid;
   const float hold = static_cast<float>(s.watch_hold);
+  const bool people_on = s.people_cue && people.available();
   for (int r = 0; r < g.rows; ++r)
     for (int c = 0; c < g.cols; ++c) {
-      float moving = 0;
+      float moving = 0, person = 0;
       int total = 0;
       if (with_motion_now)
         for (int y = qy0[r]; y < qy1[r]; ++y) {
           const float* m = e.cue_b.px.data() + y * aw;
           for (int x = qx0[c]; x < qx1[c]; ++x) moving += m[x];
         }
+      if (people_on)
+        for (int y = qy0[r]; y < qy1[r]; ++y) {
+          const float* p = people_map.px.data() + y * aw;
+          for (int x = qx0[c]; x < qx1[c]; ++x) person += p[x];
+        }
       for (int y = qy0[r]; y < qy1[r]; ++y) total += qx1[c] - qx0[c];
-      watch_now[r * g.cols + c] = std::min(1.0f, 2.0f * moving / static_cast<float>(total));
+      const float level = std::max(moving, person) / static_cast<float>(total);
+      watch_now[r * g.cols + c] = std::min(1.0f, 2.0f * level);
     }
   // Dilated by one quad (the neighbours at watch_spread of the centre's
   // level): motion marks the parts of a person that move most (the torso of
@@ -856,6 +885,8 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
   float ts_f = static_cast<float>(s.significant_threshold);
   if (static_cast<double>(ts_f) > s.significant_threshold) ts_f = std::nextafter(ts_f, -std::numeric_limits<float>::infinity());
   int64_t filled = 0;
+  if (s.people_cue && people.available())
+    people.update(eye[0].y.px.data(), eye[0].u.px.data(), eye[0].v.px.data(), people_map.px.data());
   for (int e = 0; e < eyes; ++e) {
     update_watch(eye[e], e);
     significant_content(eye[e]);

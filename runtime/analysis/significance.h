@@ -110,6 +110,12 @@ struct AnalysisSettings {
   // (its depth or motion stands out; colour contrast alone is capped at
   // colour_weight, below it).
   double significance_reference = 0.9;
+  // The people cue (people_cue.h: Debian's face cascades, tracked, with a
+  // skin check): a confirmed face and the body below it are watched. Off, or
+  // absent cascades (a warning, warning()), leave motion as the only cue of
+  // what is watched.
+  bool people_cue = true;
+  std::string cascade_dir = "/usr/share/opencv4";
   // Per frame, how much of a quad's "watched" level (motion against the
   // camera, update_watch) survives when the motion stops: 0.95 holds a
   // fully watched quad above T_s for 13 frames (about half a second).
@@ -156,6 +162,9 @@ class SignificanceAnalyzer {
 
   // Checks the settings and sizes every buffer.
   Status open(const AnalysisSettings& settings);
+  // One line when a cue is off for want of its data (the people cue without
+  // Debian's opencv-data); empty otherwise. Set by open().
+  const std::string& warning() const;
   // After a scene cut: segmentation state and motion history start afresh
   // (ids keep increasing, never reused). Keeps the allocations.
   void begin_scene();
