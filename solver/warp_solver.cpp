@@ -32,9 +32,15 @@ constexpr double kMinAreaShare = 1e-3;
 // Output pixels: a floating boundary vertex this close to the crop edge (or
 // inside it, by float rounding) is put exactly on it.
 constexpr float kSnapPx = 1e-3f;
-// Section III-C: significant content (w >= T_s = 0.5) further past a crop
-// edge than this (shrink-frame pixels) holds that side of its frame.
-constexpr float kSignificant = 0.5f;
+// Section III-C: clearly significant content (w >= 0.7, above T_s = 0.5)
+// further past a crop edge than this (shrink-frame pixels) holds that side
+// of its frame. At T_s itself, a region that only just crosses it (a
+// corridor's wall at 0.5-0.55, a desk's edge at 0.5-0.65) held its side at
+// the crop's edge, and on the corridor clip pulled the floated left side
+// back from -150 px to 0 over 26 frames: a pan of a static shot (CCef_T
+// -0.07). Content between T_s and 0.7 is still kept clear of the sides by
+// Eq. 8's lambda(d).
+constexpr float kSignificant = 0.7f;
 constexpr double kContentTol = 0.5;
 constexpr float kContentBoost = 30, kContentBoostMax = 1e4f;
 constexpr int kMaxFoldRepairs = 3;
