@@ -38,7 +38,7 @@ std::string size_text(Size s) { return std::to_string(s.width) + "x" + std::to_s
 // Frames after which the pipeline is in its steady state: every pool has
 // been touched and the encoder has seen its first frames.
 constexpr int64_t kWarmupFrames = 2;
-// Issue 6: peak RSS over a long stream stays within 2 MiB of its value here.
+// The soak's bound: peak RSS over a long stream stays within 2 MiB of its value here.
 constexpr int64_t kRssCheckpointFrame = 300;
 
 struct StageClock {

@@ -6,7 +6,7 @@
 // (SignificanceAnalyzer::prepare: Y, U and V area-averaged to the analysis
 // size, 320x180 for a 16:9 eye), so the detector reads ~58 k pixels a plane
 // instead of the full-resolution frame (at 1080p sbs that was 4.2% of a
-// floating run's CPU, now 0.4%: perf, 2026-12-14).
+// floating run's CPU, against 0.4% now: perf).
 // Per frame: a 64x36 luma thumbnail (area means) and a 32-bin histogram of
 // luma and of each chroma plane (every pixel). A cut is declared between t-1
 // and t when
@@ -24,7 +24,7 @@
 // frame) at most 0.010 and 4.4. The cuts under kHistogramCut (the lowest,
 // 0.195 with 18.9) fire by the soft test. On the seeds 1-8 the thresholds
 // were chosen on: cuts 0.323-0.830 and 14.6-54.6, inside at most 0.020 and
-// 3.3. The full-resolution signature (before 2026-12-14) measured nearly the
+// 3.3. A full-resolution signature measured nearly the
 // same (seeds 101-116: 0.197-0.803 and 12.3-56.3, inside 0.033 and 3.5;
 // seeds 1-8: 0.321-0.829 and 14.6-54.6), and made the same decision on
 // every frame of those clips and of 640x360, 1280x720 and 1920x1080 (sbs,

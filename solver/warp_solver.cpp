@@ -1266,7 +1266,7 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
 // windows; without one, and at the last frame, the curve is clamped (the end
 // point interpolates). Eliminated vertices keep their values. Convex weights
 // keep clamped boundaries on the right side of the crop edge.
-// No vertical disparity (clarification 6, issue 8's goal): corresponding
+// No vertical disparity (clarification 6): corresponding
 // points of a rectified pair lie on one row, at x and x - d. y is shared by
 // the eyes per vertex, but a row whose y varies along x still maps the two
 // points to different heights (measured up to 1 px on synthetic clips and

@@ -45,23 +45,21 @@ struct WarpSolverSettings {
   // decay): the error left is about m g / (1 - g) (CG's error is the sum of
   // the steps still to come, decaying geometrically), in output pixels; below
   // stop_error_px, with the residual within 64x of the floor, the window
-  // stops. m is over the vertices of the frames solve() emits (since session
-  // 17; before, the whole window): the later ones are solved again before
-  // they are shown (docs/SOLVER.md, "The stop measures the emitted frames").
-  // Why both: a relative residual does not say pixels. At the old
-  // single rule (2.5e-5) the error left ranged from 0.0004 px (a real office
-  // clip) to 0.059 px (a fast synthetic pan, over the 0.05 bound), so most
-  // windows ran too long and a few stopped too early. With the two tests,
-  // over 20 clip x aspect runs (docs/SOLVER.md, "Error-based stop"): 21%
-  // fewer iterations, and error_px_max 0.024 px at most (was 0.059).
+  // stops. m is over the vertices of the frames solve() emits, not the whole
+  // window: the later ones are solved again before they are shown
+  // (docs/SOLVER.md, "The stop measures the emitted frames").
+  // Why both: a relative residual does not say pixels. A single relative
+  // rule (2.5e-5) left errors from 0.0004 px (a real office clip) to 0.059 px
+  // (a fast synthetic pan, over the 0.05 bound), so most windows ran too long
+  // and a few stopped too early (docs/SOLVER.md, "Error-based stop").
   // stop_error_px = 0 leaves the floor alone (--solver-check's reference).
   double tolerance = 6.25e-6;
   double stop_error_px = 0.015;
   int max_iterations = 1000;  // CG iterations per window, summed over active-set and repair rounds
   bool cold_start = false;   // --solver-cold: every window starts from the uniform scale (anchor kept)
   bool check = false;        // --solver-check: also solve to 1e-10 and report error_px
-  // Not in the sketch: the preconditioner, so tests and benchmarks can
-  // compare them. kTwoLevel is the shipped one.
+  // The preconditioner, so tests and benchmarks can compare them. kTwoLevel
+  // is the shipped one.
   enum class Preconditioner { kJacobi, kTimeLine, kTwoLevel } preconditioner = Preconditioner::kTwoLevel;
   // kFixed only: the hard-boundary warp goes to this fraction of the way from
   // the source size to the target size on the shrunk axis; a target-size crop

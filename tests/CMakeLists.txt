@@ -50,7 +50,7 @@ if(SR_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
-# --- v4l2 (issue 7)
+# --- v4l2
 # test_v4l2 runs against the real v4l2loopback driver inside a qemu VM built
 # from Debian packages (tools/v4l2-vm/, docs/V4L2.md): run-test.sh builds the
 # image under the build dir when its inputs changed, boots it, runs the
@@ -64,7 +64,7 @@ if(TARGET test_v4l2)
 endif()
 # --- end v4l2
 
-# --- display (issue 7)
+# --- display
 # test_display drives the SDL2 window under its own Xvfb (Debian xvfb):
 # libX11 (Debian libx11-dev) for the screenshots and the resize, SDL2 to
 # play the user's keys with SDL_PushEvent, the allocation counter for the
@@ -76,7 +76,7 @@ if(TARGET test_display)
 endif()
 # --- end display
 
-# --- display aspect (issue 7): --aspect display under Xvfb, with the
+# --- display aspect: --aspect display under Xvfb, with the
 # display test's Xvfb helpers.
 if(TARGET test_display_aspect)
   target_sources(test_display_aspect PRIVATE xvfb_support.cpp)

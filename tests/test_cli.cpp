@@ -360,7 +360,7 @@ TEST(Cli, MalformedProtectIsABadCommandLine) {
   EXPECT_EQ(r.stderr_text.rfind("stereoretarget: error: --protect", 0), 0u) << r.stderr_text;
 }
 
-// Issue 9's soak lost windows to "fold": a floating boundary retracting
+// The soak lost windows to "fold": a floating boundary retracting
 // while the columns beside it lag. This clip (seed 12, a slow pan) had one
 // such window before the fix (fallback_windows 1, fold_repairs 3; docs/
 // SOLVER.md, "Fold repairs that run out"); now every window stays warped and

@@ -334,7 +334,7 @@ TEST(Eval, FloatingExportsASignificanceThatFindsTheForeground) {
   EXPECT_GT(fg / n_fg, bg / n_bg + 0.1) << "foreground " << fg / n_fg << ", background " << bg / n_bg;
 }
 
-// Without truth the measure is taken on the floating run's
+// Without truth the measure is taken on the floating run's
 // significance (run even when --methods leaves floating out), the texture
 // proxy beside it under its own keys.
 TEST(Eval, WithoutTruthSalientIsTheSignificanceAndTheTextureStays) {

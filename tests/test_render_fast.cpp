@@ -1,5 +1,5 @@
 // The fast renderer against the plain reference (as checkasm compares
-// optimised kernels with their C versions), and the properties issue 5 asks
+// optimised kernels with their C versions), and the renderer's required properties
 // of the algorithm itself: exact identity and integer translation, an
 // alias-free 2x shrink of a 1-px checkerboard that stays flat as the mesh
 // moves, and no allocation per frame.

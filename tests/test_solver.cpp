@@ -1,5 +1,5 @@
 // The floating-boundary warp solver (solver/warp_solver.h): kernels against
-// their plain references, the properties issue 4 asks for, fallbacks, the
+// their plain references, the solver's required properties, fallbacks, the
 // accuracy bound of the shipped tolerance, and no allocation after open().
 #include <gtest/gtest.h>
 
@@ -668,7 +668,7 @@ TEST(Solver, CoverageNoFoldAndLevelRowsOnEveryFrame) {
   }
 }
 
-// The scene of the soak's fallbacks (issue 9): salient content arriving at an
+// The scene of the soak's fallbacks: salient content arriving at an
 // edge the boundary has floated far out from. Objects enter from the right
 // while the right boundary floats (the content it saw was far from it), so
 // the boundary has to retract within a window. Every window stays warped,
@@ -819,7 +819,7 @@ TEST(Solver, ErrorStopMeasuresTheEmittedFrames) {
   EXPECT_LT(total[0] * 10, total[1] * 9) << "emitting the stride " << total[0] << ", every frame " << total[1];
 }
 
-// Issue 4's iteration target on the bench's fixture (tests/bench/
+// The warm start's iteration target on the bench's fixture (tests/bench/
 // bench_solver.cpp: random scene seed 7, 5 objects, windows of 30 frames at
 // stride 8 from the scene start, the first, cold, window not counted): the
 // warm start needs at most a quarter of the cold-start iterations, at 640x360

@@ -10,9 +10,9 @@
 # and steady state: the steady rate is (N2 - N) / (t2 - t), the startup
 # t - N / rate. The steady rate is a player's: a film plays for an hour, and
 # a short clip weighs the start-up (process, libav, the frame pools) heavily.
-# After each figure a "targets:" line says whether issue 6's targets (60 fps,
-# half of ffmpeg's throughput) are met. By default both run as the issue
-# gives them: --method floating, and each
+# After each figure a "targets:" line says whether the runtime's targets (60
+# fps, half of ffmpeg's throughput) are met. By default both run as the
+# targets are set: --method floating, and each
 # program's own thread count (stereoretarget and ffmpeg both use every CPU
 # they may run on); --threads T passes T to both.
 set -euo pipefail
@@ -52,7 +52,7 @@ ours_threads=() theirs_threads=()
 if [ "$threads" != default ]; then ours_threads=(--threads "$threads") theirs_threads=(-threads "$threads"); fi
 ours() { time_of $bin/stereoretarget -i "$1" --aspect 4:3 --method "$method" "${ours_threads[@]}" -o - --quiet; }
 theirs() { time_of ffmpeg -v error "${theirs_threads[@]}" -i "$1" -vf scale=2880:1080 -f rawvideo -; }
-# Issue 6's targets on this 2-core machine: >= 60 fps end to end and at
+# The runtime's targets on this 2-core machine: >= 60 fps end to end and at
 # least half of the ffmpeg pipeline's throughput.
 verdict() {  # LABEL FPS RATIO
   awk -v l="$1" -v f="$2" -v r="$3" 'BEGIN {

@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Soak (issues 6 and 9): a long synthetic stream through the whole pipeline
+# Soak: a long synthetic stream through the whole pipeline
 # (decode thread, analysis, window solves, render, x264 + audio mux), then
 # checks what the issues promise and prints the figures:
 #   every frame comes out (none dropped), no window falls back, no heap
 #   allocation in the steady state, and peak RSS within 2 MiB of its value
 #   at frame 300.
-# What still grows (2026-12-14, 20000 frames: 1.38 MiB): libavformat's
+# What still grows (20000 frames: 1.38 MiB): libavformat's
 # Matroska demuxer adds a seek-index entry (24 bytes) for every keyframe
 # block it reads, and every audio packet is one: ~0.75 MiB of the heap in
 # use here, linear in the stream's duration (heaptrack: av_add_index_entry

@@ -23,7 +23,7 @@ ninja -C build-sanitize
 # not even compile them, nor the VM's test_v4l2 (tests/CMakeLists.txt). So do the
 # allocation-counting tests (the sanitizer owns malloc here, so they count
 # less) and the solver's accuracy check (numerics, 41 s under ASan): about
-# 60 s more. Left to tools/test.sh as well, for CI's margin (session 9: CI
+# 60 s more. Left to tools/test.sh as well, for CI's margin (CI
 # took 1620 s of 1800): Retargeter.SolveThreadGivesTheFramesStatsAndBitsOfOneThread,
 # a determinism check (12 runs, threads 1 against 2; the short
 # Retargeter.SolveThreadUnderCutsAndAResize runs the same solve-thread paths

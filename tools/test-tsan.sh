@@ -8,7 +8,7 @@
 # tests are left out: SDL's and X11's own threads are not instrumented.) Run by .ci/run.
 # Of the signal tests, the floating method's SIGINT case is left to the
 # other suites: SIGINT and SIGTERM share one handler (platform/stop_signal.cpp),
-# and each floating case takes about 115 s under TSan (CI's margin, session 9).
+# and each floating case takes about 115 s under TSan (CI's margin).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 tools/install-deps.sh

@@ -4,8 +4,8 @@
 // default 32x18 grid and with a warp the floating method solved (below);
 // the fast renderer (render_mesh, through a Renderer as the Retargeter
 // holds it; AVX-512 kernels where the CPU has them), the same held to its
-// AVX2 kernels, its portable path and the plain reference. Target (issue
-// 5): <= 6 ms per frame pair on one core for the fast one. Cases: linear,
+// AVX2 kernels, its portable path and the plain reference. Target:
+// <= 6 ms per frame pair on one core for the fast one. Cases: linear,
 // warp (jitter 0.15 of a cell: a stress case, rougher than any solved
 // warp), warp_rough (0.3), warp_solver (a real floating-method solution,
 // kSolverWarp). Run:

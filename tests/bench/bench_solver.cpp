@@ -85,8 +85,8 @@ BENCHMARK(BM_SolveWindow)
     ->Unit(benchmark::kMillisecond)
     ->Iterations(10);
 
-// The accuracy bound at the shipped tolerance on the same windows (issue 4:
-// error_px_max <= 0.05 px): --solver-check's 1e-10 re-solve of every window,
+// The accuracy bound at the shipped tolerance on the same windows
+// (error_px_max <= 0.05 px): --solver-check's 1e-10 re-solve of every window,
 // so the time here is not the solver's. Counters: error_px_max over the
 // windows, and the iterations of the shipped solve for comparison.
 void BM_SolveWindowCheck(benchmark::State& state) {

@@ -1,4 +1,4 @@
-# libFuzzer targets (issue 9). Built only with -DSR_BUILD_FUZZERS=ON by clang
+# libFuzzer targets. Built only with -DSR_BUILD_FUZZERS=ON by clang
 # (tools/fuzz.sh): the project libraries are compiled with
 # -fsanitize=fuzzer-no-link,address,undefined (SR_SANITIZE plus the
 # CMAKE_CXX_FLAGS that tools/fuzz.sh passes), the targets below link the

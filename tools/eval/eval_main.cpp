@@ -423,7 +423,7 @@ Status evaluate_method(const SourceMeasure& sm, const WarpFile& wf, int64_t unco
     triangle_jacobian(*ml, locate_triangle(*ml, c.left), j);
     cs.push_back(Correspondence{c.left, c.right, *l, *rr, j[3]});
   }
-  // The salient set: the truth foreground, else our significance;
+  // The salient set: the truth foreground, else our significance;
   // the texture proxy stays beside it as an independent check.
   auto salient = [&](const std::vector<SalientFrame>& frames) {
     SalientAccumulator acc;

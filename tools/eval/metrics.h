@@ -99,7 +99,7 @@ struct SalientAccumulator {
 void accumulate_salient(const WarpMesh& mesh, Size source_size, const std::vector<float>& weights,
                         SalientAccumulator* acc);
 
-// The significance the warp protects as per-pixel weights (issue 8: the
+// The significance the warp protects as per-pixel weights (the
 // salient set of `salient_kept` and `shape_distortion` on clips without
 // truth). `quad_significance` is an export's "significance" (cols x rows
 // quads, row-major, w in [0.1, 1], Eq. 1); each pixel of a source eye of
