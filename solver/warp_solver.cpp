@@ -1210,10 +1210,9 @@ int WarpSolver::enforce_coverage(const GridSignificance* const* sig, int* conten
       for (int r = 0; r + 1 < nr_; ++r)
         for (int c = 0; c + 1 < nc_; ++c) {
           // Content that is significant in this frame and in its neighbours
-          // in time: a quad that crosses T_s for a frame or two (a door's
-          // edge at 0.51) is noise of the significance, and holding a side
-          // for it holds that side's boundary track through the window
-          // (k_max on the lateral z-edges).
+          // in time: a quad that crosses the bound for a frame or two is
+          // noise of the significance, and holding a side for it holds that
+          // side's boundary track through the window.
           const int q = r * (nc_ - 1) + c;
           if (std::min({gs.quad_significance[q], before.quad_significance[q], after.quad_significance[q]}) < kSignificant)
             continue;
@@ -1570,7 +1569,13 @@ void WarpSolver::blend_from_shown(int f, int e, WarpMesh* mesh) const {
 void WarpSolver::advance(int count) {
   count = std::clamp(count, 0, frames_);
   if (count == 0) return;
-  // The last emitted frame as shown (blend_from_shown()).
+  // The last emitted frame as shown (blend_from_shown()). A blend that this
+  // window could not finish (it emitted fewer than kSwitchBlendFrames frames)
+  // goes on in the next one, from the frame shown last: shown_fallback_
+  // keeps the other kind until then.
+  const bool current_fallback = fallback_ || frames_ == 0;
+  const bool unfinished_blend =
+      has_shown_ && current_fallback != shown_fallback_ && count < kSwitchBlendFrames;
   for (int e = 0; e < eyes_; ++e) {
     get_mesh(count - 1, e, &scratch_mesh_);
     float* shown = &shown_[static_cast<std::size_t>(e) * nv_ * 2];
@@ -1578,7 +1583,7 @@ void WarpSolver::advance(int count) {
     shown_crop_[e] = horizontal_ ? scratch_mesh_.crop.x : scratch_mesh_.crop.y;
   }
   has_shown_ = true;
-  shown_fallback_ = fallback_ || frames_ == 0;
+  if (!unfinished_blend) shown_fallback_ = current_fallback;
   // Representative edges carried to the next window (see assemble()).
   prev_count_ = fallback_ ? 0 : object_count_;
   prev_shift_ = count;

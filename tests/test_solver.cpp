@@ -1116,5 +1116,42 @@ TEST(Solver, SwitchToAndFromAFallbackIsBlendedOverEightFrames) {
   EXPECT_GT(mean_move(shown[70], linear.output), 1.0);
 }
 
+// With a stride shorter than the blend, the blend goes on in the next
+// window from the frame shown last: no frame jumps by more than an eighth of
+// the two warps' difference either.
+TEST(Solver, ABlendLongerThanTheStrideGoesOnInTheNextWindow) {
+  WarpSolverSettings s = default_settings();
+  s.stride = 3;
+  const int frames = 90;
+  Clip clip = make_clip(random_synthetic_scene(s.grid, 5, 4), frames);
+  clip.sig[45 * 2].degenerate = true;
+  WarpSolver solver;
+  ASSERT_TRUE(solver.open(s).is_ok());
+  std::vector<std::vector<Vec2f>> shown(frames);
+  WarpMesh mesh;
+  const auto reps = run_clip(solver, s, clip, frames, [&](int frame, WarpSolver& sv, int f) {
+    sv.get_mesh(f, 0, &mesh);
+    shown[frame] = mesh.output;
+  });
+  int fallbacks = 0;
+  for (const WindowReport& r : reps) fallbacks += r.fallback ? 1 : 0;
+  ASSERT_GT(fallbacks, 0);
+  WarpMesh linear;
+  linear.allocate(32, 18);
+  make_baseline_mesh(Method::kLinear, Size{640, 360}, Size{480, 360}, &linear);
+  auto mean_move = [&](const std::vector<Vec2f>& a, const std::vector<Vec2f>& b) {
+    double sum = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) sum += std::hypot(double(a[i].x) - b[i].x, double(a[i].y) - b[i].y);
+    return sum / a.size();
+  };
+  double into = 0, worst = 0;
+  for (int f = 1; f < frames; ++f) {
+    into = std::max(into, mean_move(shown[f - 1], linear.output));
+    worst = std::max(worst, mean_move(shown[f - 1], shown[f]));
+  }
+  EXPECT_GT(into, 20.0);
+  EXPECT_LE(worst, into / 8 + 0.5);
+}
+
 }  // namespace
 }  // namespace sr
