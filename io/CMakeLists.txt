@@ -1,7 +1,7 @@
 file(GLOB SR_IO_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(sr_io STATIC ${SR_IO_SOURCES})
 target_include_directories(sr_io PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(sr_io PUBLIC sr_runtime_core sr_platform PkgConfig::LIBAV)
+target_link_libraries(sr_io PUBLIC sr_platform PkgConfig::LIBAV)
 # SDL2 (Debian libsdl2-dev): the display window and audio device of
 # display_output.cpp. Private: no header of sr_io includes SDL; GLOBAL so the
 # display test can use SDL_PushEvent to play the user's keys.

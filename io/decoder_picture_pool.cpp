@@ -4,7 +4,7 @@
 #include <new>
 
 #include "platform/thread_name.h"
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 extern "C" {
 #include <libavcodec/avcodec.h>

@@ -1,6 +1,6 @@
 #pragma once
 // The decoder's yuv420p pictures in the project's picture memory
-// (runtime/huge_pages.h: 2 MB huge pages, faulted in at once) instead of
+// (platform/huge_pages.h: 2 MB huge pages, faulted in at once) instead of
 // libav's default pool (4 kB pages from malloc, each faulted in on its first
 // write). A lending decode stage (runtime/decode_stage.h) keeps a
 // retargeter's window of the decoder's pictures alive, ~45 frames at 1080p

@@ -23,9 +23,9 @@
 #include <string>
 
 #include "io/media_types.h"
-#include "io/stereo_layout.h"
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/stereo_layout.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 struct AVCodecParameters;
 struct AVPacket;

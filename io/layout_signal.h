@@ -8,7 +8,7 @@
 #include <cstdint>
 #include <optional>
 
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 
 struct AVDictionary;
 

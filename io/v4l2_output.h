@@ -24,8 +24,8 @@
 #include <vector>
 
 #include "io/media_types.h"
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 namespace sr {
 

@@ -9,8 +9,8 @@
 #include <string>
 
 #include "io/media_types.h"
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 struct AVPacket;
 struct AVCodecParameters;

@@ -1,14 +1,8 @@
-# sr_runtime_core: the picture and status types every library shares.
-add_library(sr_runtime_core STATIC image.cpp mesh.cpp huge_pages.cpp)
-target_include_directories(sr_runtime_core PUBLIC ${PROJECT_SOURCE_DIR})
-
 # sr_runtime: methods, renderer and the pipeline.
 file(GLOB SR_RUNTIME_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
-list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/image.cpp ${CMAKE_CURRENT_SOURCE_DIR}/mesh.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/huge_pages.cpp
-     ${CMAKE_CURRENT_SOURCE_DIR}/c_api.cpp ${CMAKE_CURRENT_SOURCE_DIR}/file_pipeline.cpp)
+list(REMOVE_ITEM SR_RUNTIME_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/c_api.cpp ${CMAKE_CURRENT_SOURCE_DIR}/file_pipeline.cpp)
 add_library(sr_runtime STATIC ${SR_RUNTIME_SOURCES})
-target_link_libraries(sr_runtime PUBLIC sr_runtime_core sr_analysis sr_io sr_solver sr_platform nlohmann_json::nlohmann_json Threads::Threads)
+target_link_libraries(sr_runtime PUBLIC sr_analysis sr_io sr_solver sr_platform nlohmann_json::nlohmann_json Threads::Threads)
 
 # sr_capi: the C interface of stereoretarget.h, linked statically (the
 # command-line program retargets through it, as a player does).

@@ -15,8 +15,8 @@
 //
 // Deterministic (double arithmetic, no contraction), allocation-free,
 // reentrant.
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 namespace sr {
 

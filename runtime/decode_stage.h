@@ -19,8 +19,8 @@
 #include <vector>
 
 #include "io/video_reader.h"
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 struct AVPacket;
 struct AVFrame;

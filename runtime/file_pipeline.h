@@ -3,7 +3,7 @@
 // retarget through the Retargeter, write (file or pipe), export warps and
 // stats. Everything sized at open; the frame loop only moves pixels.
 #include "runtime/options.h"
-#include "runtime/status.h"
+#include "platform/status.h"
 
 namespace sr {
 

@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 namespace sr {
 

@@ -6,9 +6,9 @@
 #include <optional>
 #include <string_view>
 
-#include "io/stereo_layout.h"
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/stereo_layout.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 
 namespace sr {
 

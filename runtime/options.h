@@ -5,9 +5,9 @@
 #include <string>
 #include <vector>
 
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 #include "runtime/analysis/significance.h"
-#include "runtime/status.h"
+#include "platform/status.h"
 
 namespace sr {
 

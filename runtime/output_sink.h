@@ -9,9 +9,9 @@
 #include <memory>
 
 #include "io/media_types.h"
-#include "runtime/image.h"
+#include "platform/image.h"
 #include "runtime/options.h"
-#include "runtime/status.h"
+#include "platform/status.h"
 
 struct AVPacket;
 struct AVCodecParameters;

@@ -26,9 +26,9 @@
 #include <cstdint>
 #include <vector>
 
-#include "runtime/image.h"
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 
 namespace sr {
 

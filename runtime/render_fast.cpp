@@ -434,7 +434,7 @@ __attribute__((noinline)) void group_scalar16(int x, uint32_t cov, const int32_t
 // the row (2..4); lanes with fewer get zero weights for the rest, as in
 // sample_box. Groups of 8 start at multiples of 8, so a group's 8-byte
 // store stays inside the row's stride (rows are 64-byte aligned,
-// runtime/image.h) and its 8 stream entries inside the arrays (plane width
+// platform/image.h) and its 8 stream entries inside the arrays (plane width
 // + 16 entries); lanes outside x_begin..x_end are uncovered and keep their
 // bytes.
 template <int NX, int NY, int NP>

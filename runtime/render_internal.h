@@ -37,8 +37,8 @@
 #include <cstdint>
 #include <utility>
 
-#include "runtime/image.h"
-#include "runtime/mesh.h"
+#include "platform/image.h"
+#include "platform/mesh.h"
 #include "runtime/render.h"
 
 namespace sr::render_detail {

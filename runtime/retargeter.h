@@ -32,17 +32,17 @@
 #include <string>
 #include <vector>
 
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 #include "runtime/analysis/significance.h"
 #include "runtime/anaglyph.h"
-#include "runtime/image.h"
-#include "runtime/mesh.h"
+#include "platform/image.h"
+#include "platform/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/options.h"
 #include "runtime/render.h"
 #include "runtime/sequence_worker.h"
 #include "runtime/scene_cut.h"
-#include "runtime/status.h"
+#include "platform/status.h"
 #include "solver/grid_significance.h"
 #include "solver/warp_solver.h"
 

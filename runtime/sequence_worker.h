@@ -17,7 +17,7 @@
 #include <mutex>
 #include <thread>
 
-#include "runtime/status.h"
+#include "platform/status.h"
 
 namespace sr {
 

@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 #include "runtime/stereoretarget.h"
 
 namespace sr {

@@ -4,7 +4,7 @@
 // expressed on the warp grid. The analysis fills it; the solver reads it.
 //
 // Grid: `cols` x `rows` cells over the source eye in display pixels (see
-// runtime/mesh.h for coordinates), (cols+1) x (rows+1) vertices, vertex
+// platform/mesh.h for coordinates), (cols+1) x (rows+1) vertices, vertex
 // (c, r) at index r * (cols + 1) + c, quad (c, r) at index r * cols + c.
 #include <cstdint>
 #include <limits>

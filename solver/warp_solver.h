@@ -4,7 +4,7 @@
 // preconditioned conjugate gradient. docs/SOLVER.md describes the energy as
 // implemented, the unknown layout, the eliminations and the preconditioner.
 //
-// Coordinates: display pixels of one eye (runtime/mesh.h). Internally the
+// Coordinates: display pixels of one eye (platform/mesh.h). Internally the
 // solver works in the "shrink frame": the source eye with only the shrunk axis
 // changed (ALGORITHM.md clarification 8: a target of another aspect is a
 // shrink of one axis, then a uniform scale s); get_mesh() applies s.
@@ -18,9 +18,9 @@
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 
-#include "runtime/huge_pages.h"
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/huge_pages.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 #include "solver/grid_significance.h"
 
 namespace sr {

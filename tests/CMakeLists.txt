@@ -50,6 +50,9 @@ if(SR_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
 
+# --- floors: no include runs up a floor of the source tree (tools/check-floors.sh)
+add_test(NAME Floors.NoIncludeRunsUpAFloor COMMAND sh ${PROJECT_SOURCE_DIR}/tools/check-floors.sh ${PROJECT_SOURCE_DIR})
+
 # --- v4l2
 # test_v4l2 runs against the real v4l2loopback driver inside a qemu VM built
 # from Debian packages (tools/v4l2-vm/, docs/V4L2.md): run-test.sh builds the

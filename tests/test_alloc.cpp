@@ -8,7 +8,7 @@
 #include <random>
 
 #include "platform/alloc_counter.h"
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 #include "runtime/retargeter.h"
 
 #if defined(__linux__)

@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "runtime/analysis/significance.h"
-#include "runtime/mesh.h"
+#include "platform/mesh.h"
 #include "tools/sample/sample_generator.h"
 
 // Counts heap allocations, to check analyze() makes none after warm-up.

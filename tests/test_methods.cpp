@@ -3,7 +3,7 @@
 #include <cmath>
 #include <random>
 
-#include "runtime/image.h"
+#include "platform/image.h"
 #include "runtime/methods.h"
 #include "runtime/render.h"
 

@@ -8,7 +8,7 @@
 #include <new>
 #include <random>
 
-#include "runtime/mesh.h"
+#include "platform/mesh.h"
 #include "runtime/render.h"
 
 // Counts heap allocations, to check the renderer makes none per call.

@@ -16,7 +16,7 @@
 #include <random>
 #include <thread>
 
-#include "runtime/mesh.h"
+#include "platform/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/render.h"
 #include "runtime/render_internal.h"

@@ -4,7 +4,7 @@
 
 #include <random>
 
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 
 namespace sr {
 namespace {

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "runtime/image.h"
+#include "platform/image.h"
 
 namespace sr::test {
 

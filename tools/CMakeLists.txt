@@ -3,7 +3,7 @@ file(GLOB SR_SAMPLE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sample
 list(FILTER SR_SAMPLE_SOURCES EXCLUDE REGEX ".*/sample_main\\.cpp$")
 add_library(sr_sample STATIC ${SR_SAMPLE_SOURCES})
 target_include_directories(sr_sample PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(sr_sample PUBLIC sr_runtime_core sr_io nlohmann_json::nlohmann_json)
+target_link_libraries(sr_sample PUBLIC sr_platform sr_io nlohmann_json::nlohmann_json)
 
 add_executable(stereoretarget-sample sample/sample_main.cpp)
 target_link_libraries(stereoretarget-sample PRIVATE sr_sample)

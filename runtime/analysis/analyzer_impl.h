@@ -9,7 +9,7 @@
 #include "runtime/analysis/people_cue.h"
 #include "runtime/analysis/segmentation.h"
 #include "runtime/analysis/significance.h"
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 namespace sr {
 

@@ -16,7 +16,7 @@
 #include <string_view>
 #include <vector>
 
-#include "runtime/status.h"
+#include "platform/status.h"
 
 namespace sr::analysis {
 

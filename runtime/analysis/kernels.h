@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 namespace sr::analysis {
 
@@ -17,7 +17,7 @@ namespace sr::analysis {
 template <typename T>
 struct Plane {
   int width = 0, height = 0;
-  HugePageVector<T> px;  // runtime/huge_pages.h: sized at open
+  HugePageVector<T> px;  // platform/huge_pages.h: sized at open
   void allocate(int w, int h, T value = T{}) {
     width = w;
     height = h;

@@ -19,7 +19,7 @@
 #include <vector>
 
 #include "runtime/analysis/cascade.h"
-#include "runtime/status.h"
+#include "platform/status.h"
 
 namespace sr::analysis {
 

@@ -29,7 +29,7 @@
 #include <vector>
 
 #include "runtime/analysis/kernels.h"
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 namespace sr::analysis {
 

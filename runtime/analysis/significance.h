@@ -18,8 +18,8 @@
 #include <string>
 #include <vector>
 
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 #include "solver/grid_significance.h"
 
 namespace sr {

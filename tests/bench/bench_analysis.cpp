@@ -9,7 +9,7 @@
 #include "runtime/analysis/segmentation.h"
 #include "runtime/analysis/segmentation_ref.h"
 #include "runtime/analysis/significance.h"
-#include "runtime/mesh.h"
+#include "platform/mesh.h"
 #include "tools/sample/sample_generator.h"
 
 namespace sr {

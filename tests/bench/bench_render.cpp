@@ -17,8 +17,8 @@
 #include <random>
 #include <vector>
 
-#include "runtime/image.h"
-#include "runtime/mesh.h"
+#include "platform/image.h"
+#include "platform/mesh.h"
 #include "runtime/methods.h"
 #include "runtime/render.h"
 #include "runtime/render_internal.h"

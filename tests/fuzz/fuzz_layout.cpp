@@ -16,7 +16,7 @@ extern "C" {
 }
 
 #include "io/layout_signal.h"
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 
 namespace {
 

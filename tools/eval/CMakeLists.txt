@@ -2,7 +2,7 @@
 # stereoretarget-eval program that runs the built stereoretarget per method.
 add_library(sr_eval STATIC metrics.cpp features.cpp objects.cpp plot.cpp)
 target_include_directories(sr_eval PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(sr_eval PUBLIC sr_runtime_core sr_io nlohmann_json::nlohmann_json)
+target_link_libraries(sr_eval PUBLIC sr_platform sr_io nlohmann_json::nlohmann_json)
 
 add_executable(stereoretarget-eval eval_main.cpp)
 target_link_libraries(stereoretarget-eval PRIVATE sr_eval sr_sample sr_runtime)

@@ -24,10 +24,10 @@
 
 #include <nlohmann/json.hpp>
 
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 #include "io/video_reader.h"
 #include "io/video_writer.h"
-#include "runtime/image.h"
+#include "platform/image.h"
 #include "tools/eval/features.h"
 #include "tools/eval/metrics.h"
 #include "tools/eval/objects.h"

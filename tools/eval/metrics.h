@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 
 namespace sr::eval {
 
@@ -104,7 +104,7 @@ void accumulate_salient(const WarpMesh& mesh, Size source_size, const std::vecto
 // truth). `quad_significance` is an export's "significance" (cols x rows
 // quads, row-major, w in [0.1, 1], Eq. 1); each pixel of a source eye of
 // `size` (display pixels) takes (w - 0.1) / 0.9 of the quad holding its
-// centre on the regular grid (runtime/mesh.h set_regular_source_grid, the
+// centre on the regular grid (platform/mesh.h set_regular_source_grid, the
 // analysis's grid), clamped to [0, 1]: 0 for the floor (content no object
 // claims), 1 for the most significant. Empty when every quad is at the floor
 // (a degenerate significance gives no weight: the caller skips the frame).

@@ -13,8 +13,8 @@
 #include <string_view>
 #include <vector>
 
-#include "runtime/mesh.h"
-#include "runtime/status.h"
+#include "platform/mesh.h"
+#include "platform/status.h"
 #include "tools/eval/metrics.h"
 
 namespace sr::eval {

@@ -6,8 +6,8 @@
 #include <utility>
 #include <vector>
 
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/image.h"
+#include "platform/status.h"
 #include "tools/eval/metrics.h"
 
 namespace sr::eval {

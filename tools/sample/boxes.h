@@ -14,7 +14,7 @@
 // Thread safety: plain functions on values.
 #include <string>
 
-#include "runtime/status.h"
+#include "platform/status.h"
 #include "tools/sample/truth.h"
 
 namespace sr::sample {

@@ -25,9 +25,9 @@
 #include <vector>
 
 #include "io/media_types.h"
-#include "io/stereo_layout.h"
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/stereo_layout.h"
+#include "platform/image.h"
+#include "platform/status.h"
 #include "tools/sample/truth.h"
 
 namespace sr::sample {

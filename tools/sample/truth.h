@@ -15,8 +15,8 @@
 #include <vector>
 
 #include "io/media_types.h"
-#include "io/stereo_layout.h"
-#include "runtime/status.h"
+#include "platform/stereo_layout.h"
+#include "platform/status.h"
 
 namespace sr::sample {
 

@@ -7,8 +7,9 @@
 #include <string>
 #include <string_view>
 
-#include "runtime/image.h"
-#include "runtime/status.h"
+#include "platform/geometry.h"
+#include "platform/image.h"
+#include "platform/status.h"
 
 namespace sr {
 
@@ -21,11 +22,6 @@ inline bool is_side_by_side(StereoLayout l) { return l == StereoLayout::kSbs || 
 inline bool is_top_bottom(StereoLayout l) { return l == StereoLayout::kTab || l == StereoLayout::kTabHalf; }
 inline bool is_half(StereoLayout l) { return l == StereoLayout::kSbsHalf || l == StereoLayout::kTabHalf; }
 inline int eye_count(StereoLayout l) { return l == StereoLayout::kMono ? 1 : 2; }
-
-struct Size {
-  int width = 0, height = 0;
-  bool operator==(const Size&) const = default;
-};
 
 // Geometry of one eye inside a packed frame.
 struct EyeGeometry {

@@ -1,4 +1,4 @@
-#include "runtime/mesh.h"
+#include "platform/mesh.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "io/stereo_layout.h"
+#include "platform/stereo_layout.h"
 
 namespace sr {
 

@@ -1,4 +1,4 @@
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 #if defined(__linux__)
 #include <sys/mman.h>

@@ -96,7 +96,7 @@ class Image420 {
   struct FreeStorage {
     void operator()(uint8_t* p) const noexcept { std::free(p); }
   };
-  // allocate_huge_page_memory() (runtime/huge_pages.h), uninitialised: allocate()
+  // allocate_huge_page_memory() (platform/huge_pages.h), uninitialised: allocate()
   // fills it once, allocate_unfilled() leaves it to the first frame (a
   // zeroing vector wrote every byte twice).
   std::unique_ptr<uint8_t, FreeStorage> storage_;

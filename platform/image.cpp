@@ -1,11 +1,11 @@
-#include "runtime/image.h"
+#include "platform/image.h"
 
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
 #include <new>
 
-#include "runtime/huge_pages.h"
+#include "platform/huge_pages.h"
 
 namespace sr {
 

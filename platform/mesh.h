@@ -13,7 +13,7 @@
 // r * (cols + 1) + c.
 #include <vector>
 
-#include "io/stereo_layout.h"
+#include "platform/geometry.h"
 
 namespace sr {
 
