@@ -5,16 +5,12 @@
 #include <string>
 #include <vector>
 
+#include "platform/status.h"
 #include "platform/stereo_layout.h"
 #include "runtime/analysis/significance.h"
-#include "platform/status.h"
+#include "runtime/out_layout.h"
 
 namespace sr {
-
-// kAnaglyph*: both eyes in one red-cyan picture for ordinary screens.
-enum class OutLayout { kSame, kSbs, kSbsHalf, kTab, kTabHalf, kLeft, kRight, kAnaglyph, kAnaglyphDubois };
-std::optional<OutLayout> parse_out_layout(const std::string& name);
-const char* out_layout_name(OutLayout layout);
 
 // Where the frames go: a file or pipe (VideoWriter), an SDL window, or a
 // V4L2 output device (a v4l2loopback webcam).

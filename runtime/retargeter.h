@@ -38,7 +38,7 @@
 #include "platform/image.h"
 #include "platform/mesh.h"
 #include "runtime/methods.h"
-#include "runtime/options.h"
+#include "runtime/out_layout.h"
 #include "runtime/render.h"
 #include "runtime/sequence_worker.h"
 #include "runtime/scene_cut.h"

@@ -18,7 +18,6 @@ cd "$root"
 APP="options file_pipeline output_sink decode_stage warp_export frame_hash"
 KNOWN="
 runtime/analysis/debug_images.cpp io/video_writer.h
-runtime/retargeter.h runtime/options.h
 "
 floor_of() {  # path -> floor
   f=${1%%/*}
