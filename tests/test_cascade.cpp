@@ -490,16 +490,7 @@ TEST(CascadeDetector, FullHitArrayCountsTheOverflow) {
 
 TEST(CascadeDetector, DetectDoesNotAllocate) {
   if (!platform::alloc_counter_linked()) GTEST_SKIP() << "the allocation counter is not linked";
-  // The counter must fire first (Eigen's nomalloc does the same), or a zero
-  // below proves nothing.
-  platform::alloc_counter_arm();
-  {
-    platform::ProjectScope scope;
-    std::vector<int>* volatile v = new std::vector<int>(3);
-    delete v;
-  }
-  platform::alloc_counter_disarm();
-  ASSERT_GE(platform::alloc_counter_count(), 1);
+  ASSERT_TRUE(test::alloc_counter_fires());
 
   const std::string path = data_path("haarcascades/haarcascade_upperbody.xml");
   Cascade c;

@@ -443,15 +443,7 @@ void structured_frame(std::mt19937& rng, Frame* f) {
 
 TEST(PeopleCue, UpdateDoesNotAllocate) {
   if (!platform::alloc_counter_linked()) GTEST_SKIP() << "the allocation counter is not linked";
-  // The counter must fire first, or a zero below proves nothing.
-  platform::alloc_counter_arm();
-  {
-    platform::ProjectScope scope;
-    std::vector<int>* volatile v = new std::vector<int>(3);
-    delete v;
-  }
-  platform::alloc_counter_disarm();
-  ASSERT_GE(platform::alloc_counter_count(), 1);
+  ASSERT_TRUE(test::alloc_counter_fires());
 
   std::mt19937 rng(5);
   Frame a(kSkinCb, kSkinCr), b(kSkinCb, kSkinCr);

@@ -8,7 +8,20 @@
 #include <fstream>
 #include <sstream>
 
+#include "platform/alloc_counter.h"
+
 namespace sr::test {
+
+bool alloc_counter_fires() {
+  platform::alloc_counter_arm();
+  {
+    platform::ProjectScope scope;
+    std::vector<int>* volatile v = new std::vector<int>(3);
+    delete v;
+  }
+  platform::alloc_counter_disarm();
+  return platform::alloc_counter_count() >= 1;
+}
 
 namespace fs = std::filesystem;
 

@@ -13,6 +13,12 @@ namespace sr::test {
 // (<build>/test-scratch/<suite>.<test>), removed and recreated on each call.
 std::string scratch_dir();
 
+// Whether the allocation counter (platform/alloc_counter.h, linked into the
+// test program) counts an allocation made in project scope: the proof that a
+// count of 0 around the code under test means something (as Eigen's
+// nomalloc test first checks its hook).
+bool alloc_counter_fires();
+
 struct CommandResult {
   int exit_code = -1;      // exit status, or 128 + signal
   std::string stdout_text;

@@ -35,8 +35,9 @@ struct SignificanceAnalyzer::Impl {
   struct Eye {
     analysis::Plane8 y, u, v;          // analysis resolution
     analysis::Plane8 fy, fu, fv, fs;   // blurred colour and saliency: segmentation features
-    analysis::Plane8 coarse, prev_coarse;
-    // The last kMotionSpan coarse frames of the scene (a ring, motion_cue).
+    analysis::Plane8 coarse;
+    // The last kMotionSpan coarse frames of the scene (a ring, motion_cue);
+    // the newest is the previous frame's (previous_coarse()).
     std::array<analysis::Plane8, kMotionSpan> past;
     analysis::PlaneF colour, motion_c, depth_c, cue_a, cue_b, saliency, significance;  // cue_a, cue_b: depth, motion upscaled
     HugePageVector<int32_t> ids;          // object id per analysis pixel
@@ -53,6 +54,9 @@ struct SignificanceAnalyzer::Impl {
   // slot written next, past_count how many hold frames of this scene.
   std::array<float, kMotionSpan> past_gx{}, past_gy{};
   int past_head = 0, past_count = 0;
+  const analysis::Plane8& previous_coarse(const Eye& e) const {
+    return e.past[(past_head + kMotionSpan - 1) % kMotionSpan];
+  }
 
   analysis::GlobalMotion motion;
   analysis::DisparityMatcher matcher;

@@ -226,7 +226,7 @@ Status SignificanceAnalyzer::Impl::open(const AnalysisSettings& settings) {
     const int w = on ? aw : 0, h = on ? ah : 0;
     E.y.allocate(w, h), E.u.allocate(w, h), E.v.allocate(w, h);
     E.fy.allocate(w, h), E.fu.allocate(w, h), E.fv.allocate(w, h), E.fs.allocate(w, h);
-    E.coarse.allocate(on ? cw : 0, on ? ch : 0), E.prev_coarse.allocate(on ? cw : 0, on ? ch : 0);
+    E.coarse.allocate(on ? cw : 0, on ? ch : 0);
     for (analysis::Plane8& p : E.past) p.allocate(on ? cw : 0, on ? ch : 0);
     E.colour.allocate(w, h), E.cue_a.allocate(w, h), E.cue_b.allocate(w, h), E.saliency.allocate(w, h), E.significance.allocate(w, h, 0.1f);
     E.motion_c.allocate(on ? cw : 0, on ? ch : 0), E.depth_c.allocate(on ? cw : 0, on ? ch : 0);
@@ -502,8 +502,11 @@ void SignificanceAnalyzer::Impl::combine_saliency(Eye& e, bool with_depth, bool 
   const float* C = e.colour.px.data();
   const float* D = e.cue_a.px.data();
   const float* M = e.cue_b.px.data();
+  // Depth is there on every frame or on none (stereo, a non-zero weight), so
+  // cue_a is either written here each frame or stays the zeros of open().
+  // Motion is missing on a scene's first frame: cue_b then holds the last
+  // scene's and is cleared (once a scene).
   if (wd > 0) up_coarse.run(e.depth_c, 1.0f, &e.cue_a);
-  else std::fill(e.cue_a.px.begin(), e.cue_a.px.end(), 0.0f);
   if (wm > 0) up_coarse.run(e.motion_c, 1.0f, &e.cue_b);
   else std::fill(e.cue_b.px.begin(), e.cue_b.px.end(), 0.0f);
   for (int i = 0; i < n; ++i) {
@@ -734,7 +737,7 @@ void SignificanceAnalyzer::Impl::update_watch(const Eye& e, int eye_index) {
   for (int r = 0; r < g.rows; ++r)
     for (int c = 0; c < g.cols; ++c) {
       float moving = 0, person = 0;
-      int total = 0;
+      const int total = (qx1[c] - qx0[c]) * (qy1[r] - qy0[r]);
       if (with_motion_now)
         for (int y = qy0[r]; y < qy1[r]; ++y) {
           const float* m = e.cue_b.px.data() + y * aw;
@@ -745,7 +748,6 @@ void SignificanceAnalyzer::Impl::update_watch(const Eye& e, int eye_index) {
           const float* p = people_map.px.data() + y * aw;
           for (int x = qx0[c]; x < qx1[c]; ++x) person += p[x];
         }
-      for (int y = qy0[r]; y < qy1[r]; ++y) total += qx1[c] - qx0[c];
       const float level = std::max(moving, person) / static_cast<float>(total);
       watch_now[r * g.cols + c] = std::min(1.0f, 2.0f * level);
     }
@@ -769,8 +771,9 @@ void SignificanceAnalyzer::Impl::update_watch(const Eye& e, int eye_index) {
 }
 
 // The eyes' planes at the analysis size (prepare_eye writes y, u, v, the
-// blurred features and `coarse` of this frame; the previous frame's coarse
-// luma is `prev_coarse`, swapped in only at the end of analyze_prepared, and
+// blurred features and `coarse` of this frame; the previous frames' coarse
+// luma is the ring `past`, which takes `coarse` only at the end of
+// analyze_prepared, and
 // begin_scene() resets have_prev and the segmenter only).
 Status SignificanceAnalyzer::Impl::prepare(const Image420& left, const Image420* right) {
   if (!opened) return invalid_argument("analysis: analyze() before open()");
@@ -822,7 +825,7 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
   const bool with_motion = have_prev;
   with_motion_now = with_motion;
   gx = gy = 0;
-  if (have_prev) motion.estimate(eye[0].coarse, eye[0].prev_coarse, &gx, &gy);
+  if (have_prev) motion.estimate(eye[0].coarse, previous_coarse(eye[0]), &gx, &gy);
   // The camera's motion since the oldest frame of the ring: this frame's,
   // plus that of every younger frame in the ring (the oldest frame's own
   // motion led to it, not away from it). A fixed order of additions.
@@ -923,12 +926,12 @@ Status SignificanceAnalyzer::Impl::analyze_prepared(int64_t frame_index, GridSig
     last_grid[e].degenerate = o->degenerate;
   }
 
-  for (int e = 0; e < eyes; ++e)
-    std::copy(eye[e].coarse.px.begin(), eye[e].coarse.px.end(), eye[e].past[past_head].px.begin());
+  // This frame enters the ring by a swap: `coarse` takes the oldest slot's
+  // buffer, which prepare_eye overwrites with the next frame.
+  for (int e = 0; e < eyes; ++e) std::swap(eye[e].coarse.px, eye[e].past[past_head].px);
   past_gx[past_head] = gx, past_gy[past_head] = gy;
   past_head = (past_head + 1) % kMotionSpan;
   past_count = std::min(past_count + 1, kMotionSpan);
-  for (int e = 0; e < eyes; ++e) std::swap(eye[e].coarse.px, eye[e].prev_coarse.px);
   have_prev = true;
   last_frame = frame_index;
   last_stats = st;
